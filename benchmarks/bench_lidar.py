@@ -13,13 +13,12 @@ scan (numba compile or cache load) is timed separately. Track folders are search
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from lmrace.cli.maps import track_folders
+from benchmarks.common import track_folders
 from lmrace.core.collision import CollisionChecker
 from lmrace.core.config import LidarConfig, SimConfig, VehicleParams
 from lmrace.core.grid import load_map_yaml
@@ -30,10 +29,7 @@ P95 = 95
 
 
 def find_track(name: str, maps: str | None) -> Path:
-    folders = [Path(maps)] if maps else []
-    folders += [Path(p) for p in os.environ.get("LMRACE_MAPS", "").split(os.pathsep) if p]
-    if not folders:
-        folders = track_folders(None)
+    folders = ([Path(maps)] if maps else []) + track_folders()
     for folder in folders:
         if (folder / f"{name}.yaml").is_file():
             return folder

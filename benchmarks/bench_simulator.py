@@ -16,17 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
-from lmrace.cli.maps import track_folders
-from lmrace.core.experiment import planner_spec, resolve_config, run_race
-from lmrace.core.maps import find_track, load_circuit
-from lmrace.core.timing import Timers
+from benchmarks.common import circuit as load_track
+from lmrace.core.experiment import resolve_config, run_race
+from lmrace.core.planners.registry import planner_spec
+from lmrace.core.timing import NULL_TIMERS, Timers
 
 MAP = "esp"
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _circuit():
-    return load_circuit(find_track(MAP, track_folders(None)))
+    return load_track(MAP)
 
 
 def first_step() -> None:
@@ -44,10 +44,10 @@ def main() -> None:
     walls = []
     for _ in range(3):
         t0 = time.perf_counter()
-        result = run_race(circuit, spec, cfg, laps=1)
+        result = run_race(circuit, spec, cfg, laps=1, timers=NULL_TIMERS)
         walls.append(time.perf_counter() - t0)
     timers = Timers()
-    run_race(circuit, spec, cfg, laps=1, timers=timers)
+    run_race(circuit, spec, cfg, laps=1, timers=timers, sim_timers=timers)
     step = timers.samples_us("sim_step")
     print(f"lap: {result.laps[0].status} {result.laps[0].lap_time:.2f} s simulated")
     print(f"whole lap wall time: min {min(walls):.3f} s, median {np.median(walls):.3f} s")

@@ -3,20 +3,32 @@
 Sections:
 
 1. **Closed solves** on aut/esp/gbr: one raceline QP (the author's global corridor, κ_b 1,
-   consistent cost) on the smoothed 0.2 m reference, per backend: Clarabel on the sparse
-   formulation (direct API: the default), the same through cvxpy, cvxpy + OSQP, and raw
-   OSQP on the sparse formulation. Median of ``--repeat`` solves, matrix builds included.
+   consistent cost) on the smoothed 0.2 m reference: Clarabel on the sparse formulation
+   (direct API, the runtime backend) and the cvxpy oracle (the same problem through cvxpy,
+   what the tests compare against; skipped without cvxpy). Median of ``--repeat`` solves,
+   matrix builds included, and the largest difference in α.
 2. **Open solves** (~28 points, the local planner's problem): the centre line cut into
    11 m pieces every 0.25 m of progress (25 Hz at ~6 m/s), in the car's frame, widths
    0.9 m - 0.5 m, κ_b 0.8, start pinned; solved in sequence by the fast path
    (:class:`MinCurvSolver`: cached OSQP + exact active-set step) with the author's
    centre-line pin (±0.05 m) and with the car-anchored start (exact pin at the car).
-   Median / p95 per solve, set-up excluded, build + update + solve included.
-3. **Speed profile**: closed ~1200 points and open 28 points, numba against a pure-Python
+   Median / p95 per solve, set-up excluded, build + update + solve included, and the
+   median / max ADMM iterations per solve.
+3. **Dense against sparse per N** (what ``MinCurvParams.dense_max_points`` rests on):
+   consecutive local maps of gbr (or the first map) with N points (longer pieces at the
+   same spacing), solved by the reduced dense OSQP form (warm: one cached solver for the
+   sequence; cold: a fresh solver per problem, set-up included) and by Clarabel on the
+   sparse formulation. Median per solve.
+4. **Linearisation error** of the raceline QP on aut/esp/gbr with and without the
+   centre-line smoothing pass, on the nominal corridor and on the file widths
+   (what the smoothing step of :mod:`lmrace.core.trajopt` rests on).
+5. **Speed profile**: closed ~1200 points and open 28 points, numba against a pure-Python
    loop of the same passes.
-4. **Planned lap times** at μ 0.6 and 0.7: the project's default pipeline (consistent
+6. **Planned lap times** at μ 0.6 and 0.7: the project's default pipeline (consistent
    cost, periodic profile) and the author's settings (TPH cost, open estimate), against
-   the reference method's published numbers.
+   the reference method's published numbers; and the lap-time cost of feeding the speed
+   profile the raceline spline's exact curvature instead of the numerical one
+   (``RacelineParams.curvature``).
 
 Usage::
 
@@ -29,14 +41,14 @@ Maps come from ``--maps-dir``, else ``$LMRACE_MAPS`` (first folder), else
 from __future__ import annotations
 
 import argparse
-import os
+import importlib.util
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from lmrace.cli.maps import track_folders
+from benchmarks.common import track_folders
 from lmrace.core.mincurv import MinCurvParams, MinCurvSolver, TrajoptError, min_curvature
 from lmrace.core.speed import SpeedParams, speed_profile
 from lmrace.core.track import Track
@@ -49,7 +61,11 @@ REFERENCE_LAPS = {  # the reference method's estimate (TPH cost), mu 0.6 / 0.7
     "gbr": (34.47, 32.39),
 }
 REFERENCE_CONSISTENT = {"aut": 18.78, "esp": 39.85, "gbr": 34.30}  # consistent cost, mu 0.6
-CLOSED_BACKENDS = ("clarabel", "cvxpy-clarabel", "cvxpy-osqp", "osqp-sparse")
+HAVE_CVXPY = importlib.util.find_spec("cvxpy") is not None
+CLOSED_BACKENDS = ("clarabel", "cvxpy-clarabel") if HAVE_CVXPY else ("clarabel",)
+DENSE_SIZES = (28, 41, 61, 81, 101, 151)  # local map points (11 m ... 60 m at 0.4 m)
+DENSE_SEQUENCE = 200  # consecutive maps per size (50 m of progress)
+DENSE_COLD = 40  # of those, solved cold
 LOCAL_LENGTH = 11.0
 LOCAL_SPACING = 0.4
 LOCAL_BEHIND = 0.9
@@ -61,8 +77,7 @@ LOCAL = MinCurvParams(vehicle_width=1.0, kappa_bound=0.8)
 def maps_dir(arg: str | None) -> Path:
     if arg:
         return Path(arg)
-    env = [p for p in os.environ.get("LMRACE_MAPS", "").split(os.pathsep) if p]
-    return Path(env[0]) if env else track_folders(None)[0]
+    return track_folders()[0]
 
 
 def load(folder: Path, name: str) -> Track:
@@ -89,12 +104,11 @@ def closed_solves(tracks: dict[str, Track], repeat: int) -> None:
         qp = replace(prm.mincurv, vehicle_width=prm.vehicle_width, kappa_bound=prm.kappa_bound)
         cells, alphas = [], {}
         for backend in CLOSED_BACKENDS:
-            reps = repeat if backend in ("clarabel", "cvxpy-clarabel") else max(1, repeat // 2)
             med, res = timed(
                 lambda b=backend, r=ref, w=widths, q=qp: min_curvature(
                     r.points, w, closed=True, normals=r.normals, params=q, backend=b
                 ),
-                reps,
+                repeat,
             )
             alphas[backend] = res.alpha
             cells.append(f"{med * 1e3:12.0f} ms")
@@ -103,13 +117,21 @@ def closed_solves(tracks: dict[str, Track], repeat: int) -> None:
         diffs = ", ".join(
             f"{b} {np.abs(alphas[b] - base).max():.1e} m" for b in CLOSED_BACKENDS[1:]
         )
-        print(f"      max |alpha - clarabel|: {diffs}")
+        if diffs:
+            print(f"      max |alpha - clarabel|: {diffs}")
+    if not HAVE_CVXPY:
+        print("(cvxpy not installed: no oracle column; it is in the dev extra)")
 
 
-def local_sequence(track: Track) -> list[tuple[np.ndarray, np.ndarray]]:
-    n = int(LOCAL_LENGTH / LOCAL_SPACING) + 1
+def local_sequence(
+    track: Track, n: int | None = None, count: int | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Consecutive local maps in the car's frame: ``n`` points (default 11 m) every
+    ``LOCAL_STEP`` of progress, the whole lap or the first ``count``."""
+    n = int(LOCAL_LENGTH / LOCAL_SPACING) + 1 if n is None else n
     out = []
-    for s0 in np.arange(0.0, track.length, LOCAL_STEP):
+    starts = np.arange(0.0, track.length, LOCAL_STEP)
+    for s0 in starts if count is None else starts[:count]:
         pts = track.at(s0 - LOCAL_BEHIND + np.arange(n) * LOCAL_SPACING)
         x, y, yaw = track.pose_at(s0)
         c, s = np.cos(yaw), np.sin(yaw)
@@ -123,14 +145,14 @@ def open_solves(tracks: dict[str, Track]) -> None:
     print("\n== open local QP, fast path, consecutive 11 m segments (25 Hz at ~6 m/s) ==")
     print(
         f"{'map':5s} {'start':12s} {'N':>4s} {'solves':>6s} {'median':>9s} {'p95':>9s} "
-        f"{'max':>9s} {'exact':>6s} {'fails':>5s}"
+        f"{'max':>9s} {'exact':>6s} {'fails':>5s} {'ADMM it. med/max':>16s}"
     )
     for name, track in tracks.items():
         seq = local_sequence(track)
         for mode in ("centreline", "car"):
             params = LOCAL if mode == "centreline" else replace(LOCAL, pin_tolerance=0.0)
             solver = MinCurvSolver(params)
-            times, exact, fails, sizes = [], 0, 0, set()
+            times, exact, fails, sizes, admm = [], 0, 0, set(), []
             problems = []
             for pts, w in seq:
                 if mode == "car":
@@ -153,12 +175,75 @@ def open_solves(tracks: dict[str, Track]) -> None:
                     continue
                 times.append(time.perf_counter() - t)
                 exact += "exact" in res.status
+                admm.append(solver._qp(pts.shape[0], False).admm_iterations)
             ms = np.asarray(times) * 1e3
             nstr = "/".join(str(s) for s in sorted(sizes))
+            its = f"{np.median(admm):.0f}/{max(admm)}"
             print(
                 f"{name:5s} {mode:12s} {nstr:>4s} {len(problems):6d} {np.median(ms):6.3f} ms "
                 f"{np.percentile(ms, 95):6.3f} ms {ms.max():6.2f} ms {exact:6d} {fails:5d}"
+                f" {its:>16s}"
             )
+
+
+def dense_vs_sparse(tracks: dict[str, Track]) -> None:
+    name = "gbr" if "gbr" in tracks else next(iter(tracks))
+    print(
+        f"\n== dense (reduced OSQP) against sparse (Clarabel) per N: {DENSE_SEQUENCE} "
+        f"consecutive {name} local maps, centre-line pin =="
+    )
+    print(f"dense_max_points (backend auto): {MinCurvParams().dense_max_points}")
+    print(
+        f"{'N':>4s} {'length':>7s} {'dense warm':>11s} {'dense cold':>11s} {'clarabel':>11s}"
+        f" {'clarabel/warm':>13s} {'fails':>5s}"
+    )
+    track = tracks[name]
+    for n in DENSE_SIZES:
+        seq = local_sequence(track, n, DENSE_SEQUENCE)
+        solver = MinCurvSolver(LOCAL)
+        warm, cold, sparse, fails = [], [], [], 0
+        for k, (pts, w) in enumerate(seq):
+            try:
+                t = time.perf_counter()
+                solver.solve(pts, w, pin_start=True)
+                t1 = time.perf_counter()
+                min_curvature(
+                    pts, w, closed=False, pin_start=True, params=LOCAL, backend="clarabel"
+                )
+                t2 = time.perf_counter()
+                if k < DENSE_COLD:
+                    MinCurvSolver(LOCAL).solve(pts, w, pin_start=True)
+                    cold.append(time.perf_counter() - t2)
+            except TrajoptError:
+                fails += 1
+                continue
+            if k > 0:  # the first warm solve sets the OSQP instance up
+                warm.append(t1 - t)
+            sparse.append(t2 - t1)
+        med_w, med_c, med_s = (float(np.median(x)) * 1e3 for x in (warm, cold, sparse))
+        print(
+            f"{n:4d} {(n - 1) * LOCAL_SPACING:5.1f} m {med_w:8.2f} ms {med_c:8.2f} ms "
+            f"{med_s:8.2f} ms {med_s / med_w:13.1f} {fails:5d}"
+        )
+
+
+def linearisation_errors(tracks: dict[str, Track]) -> None:
+    print("\n== raceline QP linearisation error max|kappa_exact - kappa_lin| (1/m) ==")
+    corridors = {"nominal 1.0 m": 1.0, "file widths": None}
+    print(
+        f"{'map':5s} "
+        + " ".join(f"{c + ', ' + s:>26s}" for c in corridors for s in ("smoothed", "raw"))
+    )
+    for name, track in tracks.items():
+        cells = []
+        for half in corridors.values():
+            for smoothing in ("mincurv", "none"):
+                prm = RacelineParams(half_width=half, smoothing=smoothing)
+                try:
+                    cells.append(f"{compute_raceline(track, prm).linearisation_error:.3f}")
+                except TrajoptError as exc:
+                    cells.append(type(exc).__name__)
+        print(f"{name:5s} " + " ".join(f"{c:>26s}" for c in cells))
 
 
 def _python_passes(v, kappa, ds, mu, ax, ay, p):
@@ -214,6 +299,8 @@ def lap_times(tracks: dict[str, Track]) -> None:
         f"{'map':5s} {'variant':34s} {'mu 0.6':>7s} {'mu 0.7':>7s} {'ref 0.6':>8s} {'ref 0.7':>8s}"
         f" {'length':>8s} {'lin.err':>8s} {'time':>7s}"
     )
+    laps_of: dict[tuple[str, str], list[float]] = {}
+    nan2 = (float("nan"),) * 2
     for name, track in tracks.items():
         for label, prm in variants.items():
             laps = []
@@ -222,13 +309,21 @@ def lap_times(tracks: dict[str, Track]) -> None:
                 rl = compute_raceline(track, replace(prm, speed=SpeedParams(mu=mu)))
                 elapsed = time.perf_counter() - t
                 laps.append(rl.lap_time)
-            ref = REFERENCE_LAPS.get(name, (float("nan"),) * 2)
+            laps_of[name, label] = laps
+            ref = REFERENCE_LAPS.get(name, nan2) if label.startswith("author") else nan2
             if label.startswith("project (consistent"):
                 ref = (REFERENCE_CONSISTENT.get(name, float("nan")), float("nan"))
             print(
                 f"{name:5s} {label:34s} {laps[0]:7.2f} {laps[1]:7.2f} {ref[0]:8.2f} {ref[1]:8.2f}"
                 f" {rl.length:8.2f} {rl.result.linearisation_error:8.3f} {elapsed:6.2f}s"
             )
+    print("\nspline against numerical curvature for the speed profile (planned lap, s):")
+    print(f"{'map':5s} {'mu':>4s} {'numerical':>10s} {'spline':>8s} {'spline slower by':>17s}")
+    for name in tracks:
+        num = laps_of[name, "project (consistent, periodic)"]
+        spl = laps_of[name, "project, spline curvature"]
+        for mu, a, b in zip((0.6, 0.7), num, spl, strict=True):
+            print(f"{name:5s} {mu:4.1f} {a:10.2f} {b:8.2f} {b - a:15.2f} s")
 
 
 def main() -> None:
@@ -246,6 +341,8 @@ def main() -> None:
     min_curvature(*local_sequence(tracks[next(iter(tracks))])[0], closed=False)  # numba cache
     closed_solves(tracks, repeat)
     open_solves(tracks)
+    dense_vs_sparse(tracks)
+    linearisation_errors(tracks)
     speed_timing(tracks)
     lap_times(tracks)
 

@@ -12,7 +12,8 @@ from test_maps import serve
 from typer.testing import CliRunner
 
 from lmrace.cli import app
-from lmrace.core.maps import load_catalogue, write_track
+from lmrace.core.grid import load_map_yaml
+from lmrace.core.maps import BUNDLED_MAPS_DIR, load_catalogue, read_centerline, write_track
 
 PAPER_LENGTHS = {"aut": 95.3, "esp": 237.3, "gbr": 202.2}
 """Closed-loop lengths the issue asks ``maps list`` to show (m)."""
@@ -162,6 +163,49 @@ def test_generate_into_cwd_maps_is_found(env) -> None:
     assert (Path.cwd() / "maps" / "local.yaml").is_file()
     rows = table_rows(run(["maps", "list"], env).stdout)
     assert rows["local"][1] == "path"
+
+
+def test_generate_from_recipe_remakes_bundled_track(env, tmp_path: Path) -> None:
+    recipe = BUNDLED_MAPS_DIR / "lmr1" / "lmr1.recipe.yaml"
+    out = tmp_path / "made"
+    result = run(["maps", "generate", "--recipe", str(recipe), "--out", str(out)], env)
+    assert result.exit_code == 0, result.stderr
+    made, _ = read_centerline(out / "lmr1_centerline.csv")
+    stored, _ = read_centerline(BUNDLED_MAPS_DIR / "lmr1" / "lmr1_centerline.csv")
+    assert made.shape == stored.shape and abs(made - stored).max() <= 1e-6
+    grid = load_map_yaml(out / "lmr1.yaml")
+    assert (grid.occupied == load_map_yaml(BUNDLED_MAPS_DIR / "lmr1" / "lmr1.yaml").occupied).all()
+
+
+def test_generate_from_recipe_writes_beside_it(env, tmp_path: Path) -> None:
+    folder = tmp_path / "t"
+    folder.mkdir()
+    recipe = folder / "t.recipe.yaml"
+    recipe.write_text("name: t\nseed: 2\nlength: 60\nwidth: 2\nresolution: 0.05\n")
+    assert run(["maps", "generate", "--recipe", str(recipe)], env).exit_code == 0
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "t.png",
+        "t.recipe.yaml",
+        "t.yaml",
+        "t_centerline.csv",
+    ]
+    assert_user_error(run(["maps", "generate", "--recipe", str(recipe)], env), "--force")
+    rows = table_rows(run(["maps", "list", "--maps-dir", str(tmp_path)], env).stdout)
+    assert float(rows["t"][2]) == pytest.approx(60.0, abs=0.1)
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["x", "--recipe", "r.recipe.yaml"], "--recipe gives the name"),
+        (["--seed", "1", "--recipe", "r.recipe.yaml"], "--recipe gives the name"),
+        (["--recipe", "missing.recipe.yaml"], "cannot read recipe"),
+        (["x"], "--seed"),
+        ([], "NAME"),
+    ],
+)
+def test_generate_bad_recipe_use(env, args: list[str], fragment: str) -> None:
+    assert_user_error(run(["maps", "generate", *args], env), fragment)
 
 
 @pytest.mark.parametrize(

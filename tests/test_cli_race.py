@@ -33,14 +33,15 @@ def test_race_writes_results_and_is_deterministic(tmp_path):
     b = race(tmp_path, "b", "--planner", "centreline-pp", "--seed", "3")
     rows = read_laps(a)
     assert [r["status"] for r in rows] == ["complete", "complete"]
-    assert (a / "laps.csv").read_bytes() == (b / "laps.csv").read_bytes()
+    same = [c for c in rows[0] if not c.endswith("_ms")]  # the compute times are wall clock
+    assert [[r[c] for c in same] for r in rows] == [[r[c] for c in same] for r in read_laps(b)]
     traces = sorted((a / "traces").iterdir())
     assert [t.name for t in traces] == [f"centreline-pp_{BUNDLED}_lap{k}.csv" for k in (0, 1)]
     for t in traces:
         assert t.read_bytes() == (b / "traces" / t.name).read_bytes()
     header = traces[0].read_text().splitlines()[0]
-    assert header == "t,x,y,yaw,v,delta,steer_cmd,speed_cmd,s"
-    config = (a / "config.yaml").read_text()
+    assert header == "t,x,y,yaw,v,delta,steer_cmd,speed_cmd,s,yaw_rate,beta"
+    config = (a / "run.yaml").read_text()
     assert "seed: 3" in config and "start_s" in config
 
 

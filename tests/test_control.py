@@ -111,7 +111,7 @@ def test_speed_interpolates_the_profile() -> None:
 
 def test_friction_cap_and_steering_clip() -> None:
     path = circle(1.0, 60)
-    params = PurePursuitParams(max_steer=0.2, friction_factor=1.2)
+    params = PurePursuitParams(max_steer=0.2, cap_accel=1.2 * 9.81)
     pp = PurePursuit(path, np.full(60, 8.0), params)
     steer, speed = pp.control(np.array([1.0, 0.0, np.pi / 2]), 2.0)
     assert steer == pytest.approx(0.2)

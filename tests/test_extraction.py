@@ -28,11 +28,11 @@ from lmrace.core.extraction import (
     run_map,
     run_study,
     stats_row,
-    write_study,
 )
 from lmrace.core.localmap import LocalMap, extract, to_vehicle_frame
 from lmrace.core.maps import BUNDLED_MAPS_DIR, load
 from lmrace.core.planners.base import MapObservation
+from lmrace.core.results import read_run, write_study
 from lmrace.core.timing import TIMING_COLUMNS, Timers
 
 BUNDLED = "lmr1"
@@ -49,7 +49,7 @@ OUTPUTS = (
     "localmap_stats.csv",
     "localmap_stats.md",
     "timing.csv",
-    "config.yaml",
+    "run.yaml",
 )
 
 
@@ -126,8 +126,8 @@ def test_config_errors(kwargs: dict, fragment: str) -> None:
 
 def test_config_file_with_unknown_section(tmp_path: Path) -> None:
     user = tmp_path / "user.yaml"
-    user.write_text("planners:\n  speed: 2\n")
-    with pytest.raises(ConfigError, match="unknown section 'planners'"):
+    user.write_text("plannerz:\n  speed: 2\n")
+    with pytest.raises(ConfigError, match="unknown section 'plannerz'"):
         resolve_study_config(user)
 
 
@@ -170,9 +170,9 @@ def test_accuracy_is_zero_on_the_truth_and_the_shift_otherwise(circuit) -> None:
 
 
 def test_probe_returns_the_drivers_action_and_records(circuit) -> None:
-    from lmrace.core.experiment import planner_spec
     from lmrace.core.lidar import ScanSimulator
     from lmrace.core.planners.base import build_planner
+    from lmrace.core.planners.registry import planner_spec
 
     cfg = resolve_study_config()
     spec = planner_spec("centreline-pp")
@@ -240,14 +240,17 @@ def test_write_study_files_and_columns(short_study, tmp_path: Path) -> None:
     assert [r["component"] for r in timing] == ["extraction", f"extraction/{BUNDLED}"]
     assert int(timing[0]["calls"]) == len(rows)
     assert "| map |" in (tmp_path / "localmap_stats.md").read_text()
-    import yaml
-
-    doc = yaml.safe_load((tmp_path / "config.yaml").read_text())
-    assert doc["driver"] == "centreline-pp"
-    assert doc["seed"] == short_study.config.seed
+    run = read_run(tmp_path)
+    doc = run.meta
+    assert run.kind == "extract" and run.planner == "centreline-pp"
+    assert run.seed == short_study.config.seed
     assert doc["localmap"] == dataclasses.asdict(short_study.config.localmap)
-    assert doc["config"]["planner"]["speed"] == 3.0
+    assert run.param("planner.speed") == 3.0
     assert doc["per_map"][BUNDLED]["figure_step"] == short_study.maps[0].figure.step
+    steps = run.table("localmap_steps.csv")
+    np.testing.assert_allclose(
+        steps["total_m"].to_numpy(), short_study.maps[0].columns["total_m"], atol=1e-6
+    )
 
 
 def test_same_seed_same_numbers(circuit, short_study) -> None:

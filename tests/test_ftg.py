@@ -15,14 +15,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lmrace.core.config import LidarConfig, RunConfig, load_run_config
-from lmrace.core.planners.base import (
-    REGISTRY,
-    Action,
-    Planner,
-    ScanObservation,
-    build_planner,
-)
+from lmrace.core.planners.base import Action, Planner, ScanObservation, build_planner
 from lmrace.core.planners.ftg import FollowTheGap, FTGConfig
+from lmrace.core.planners.registry import planner_spec
 
 LIDAR = LidarConfig()
 ANGLES = LIDAR.angles()
@@ -258,10 +253,10 @@ def test_wrong_scan_length_is_rejected():
 
 
 def test_protocol_and_registry():
-    spec = REGISTRY["ftg"]
+    spec = planner_spec("ftg")
     assert spec.needs_map is False and spec.config_cls is FTGConfig
-    config = load_run_config(FTGConfig, spec.yaml_file)
-    assert config.planner == FTGConfig()  # the YAML holds the dataclass defaults
+    config = load_run_config(FTGConfig)
+    assert config.planner == FTGConfig()
     p = build_planner(spec, config)
     assert isinstance(p, Planner) and p.needs_map is False
     a = p.plan(ScanObservation(scan=straight(), speed=0.0))
@@ -272,7 +267,7 @@ def test_protocol_and_registry():
 
 def test_factory_reads_the_beam_angles_from_the_lidar_config():
     lidar = LidarConfig(num_beams=541, fov=4.7)
-    p = REGISTRY["ftg"].factory(RunConfig(lidar=lidar, planner=FTGConfig()), None)
+    p = build_planner(planner_spec("ftg"), RunConfig(lidar=lidar, planner=FTGConfig()))
     assert p.increment == pytest.approx(4.7 / 540)
     assert abs(p.angles).max() <= FTGConfig().view_half_angle + 1e-9
     assert p._bubble_beams == round(0.697 / (4.7 / 540))
@@ -297,8 +292,8 @@ def test_bad_override_is_a_config_error():
 
     for text in ("planner.gap_rule=biggest", "planner.max_steer=-1", "planner.nope=1"):
         with pytest.raises(ConfigError):
-            load_run_config(FTGConfig, "ftg.yaml", overrides=[text])
-    cfg = load_run_config(FTGConfig, "ftg.yaml", overrides=["planner.gap_rule=leftmost"])
+            load_run_config(FTGConfig, None, overrides=[text])
+    cfg = load_run_config(FTGConfig, None, overrides=["planner.gap_rule=leftmost"])
     assert cfg.planner.gap_rule == "leftmost"
 
 

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from lmrace.core.config import RunConfig
-from lmrace.core.experiment import planner_spec, resolve_config, run_race
+from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import ScanSimulator
 from lmrace.core.mincurv import InfeasibleError
-from lmrace.core.planners.base import ScanObservation, build_planner
+from lmrace.core.planners.base import MapAccessError, ScanObservation, build_planner
 from lmrace.core.planners.local_two_stage import LocalTwoStage
+from lmrace.core.planners.registry import planner_spec
 from lmrace.core.simulator import Simulator
 from lmrace.core.timing import NULL_TIMERS
 
@@ -33,6 +34,12 @@ def planner(*overrides: str) -> LocalTwoStage:
     return build_planner(SPEC, cfg)  # type: ignore[return-value]
 
 
+def plan_on(p: LocalTwoStage, scan: np.ndarray, speed: float):
+    """The plan ``p`` makes on one scan (what ``snapshot`` records)."""
+    p.plan(ScanObservation(scan, speed))
+    return p.snapshot()
+
+
 def corridor_scan(x: float = 5.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarray:
     grid = straight_corridor()
     return ScanSimulator(grid, RunConfig().lidar).scan(np.array([x, y, yaw]))
@@ -41,8 +48,12 @@ def corridor_scan(x: float = 5.0, y: float = 0.0, yaw: float = 0.0) -> np.ndarra
 def test_planner_cannot_receive_the_track_or_the_pose():
     assert SPEC.needs_map is False
     cfg = resolve_config(SPEC)
-    with pytest.raises(TypeError):
-        SPEC.factory(cfg, NULL_TIMERS, track=object())  # the factory has no track parameter
+    planner = build_planner(SPEC, cfg, track=object(), grid=object())  # withheld, not passed
+    assert isinstance(planner, LocalTwoStage)
+    from lmrace.core.planners.base import PlannerContext
+
+    with pytest.raises(MapAccessError):
+        _ = PlannerContext(cfg, name=SPEC.name).track
     seen = []
 
     class Spy(LocalTwoStage):
@@ -62,7 +73,7 @@ def test_planner_cannot_receive_the_track_or_the_pose():
 
 def test_straight_corridor_gives_a_straight_fast_plan():
     p = planner()
-    plan = p.explain(corridor_scan(), 3.0)
+    plan = plan_on(p, corridor_scan(), 3.0)
     assert plan.source == "raceline"
     assert np.abs(plan.path[:, 1]).max() < 0.1
     assert plan.speeds.max() > 6.0
@@ -75,15 +86,15 @@ def test_straight_corridor_gives_a_straight_fast_plan():
     [("stop", 0.0), ("corner", math.sqrt(0.6 * 8.5 / 0.8)), ("free", 8.0)],
 )
 def test_end_speed_condition(mode, bound):
-    plan = planner(f"planner.end_speed={mode}").explain(corridor_scan(), 3.0)
+    plan = plan_on(planner(f"planner.end_speed={mode}"), corridor_scan(), 3.0)
     assert plan.speeds[-1] <= bound + 1e-9
     if mode != "free":
         assert plan.speeds[-1] == pytest.approx(bound, abs=1e-6)
 
 
 def test_offset_car_steers_back_to_the_middle():
-    left = planner().track(planner().explain(corridor_scan(y=0.5), 3.0), 3.0)
-    right = planner().track(planner().explain(corridor_scan(y=-0.5), 3.0), 3.0)
+    left = planner().track(plan_on(planner(), corridor_scan(y=0.5), 3.0), 3.0)
+    right = planner().track(plan_on(planner(), corridor_scan(y=-0.5), 3.0), 3.0)
     assert left.steer < 0 < right.steer
 
 

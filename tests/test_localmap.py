@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lmrace.core.config import CONFIG_DIR, LidarConfig, from_dict, read_yaml
+from lmrace.core.config import LidarConfig
 from lmrace.core.localmap import (
     DEFAULT_PARAMS,
     LocalMap,
@@ -137,14 +137,9 @@ def check_consistent(lm: LocalMap, params: LocalMapParams = DEFAULT_PARAMS) -> N
 
 
 @pytest.fixture(scope="module")
-def esp(reference_dir):
+def esp(reference_dir, real_maps_dir):
     scans = np.load(reference_dir / "ref_scans.npz")
-    csv = reference_dir.parent / "maps" / "esp_centerline.csv"
-    if not csv.is_file():
-        csv = SHARED / "maps" / "esp_centerline.csv"
-    if not csv.is_file():
-        pytest.skip("esp_centerline.csv not found beside the reference data")
-    track = np.loadtxt(csv, delimiter=",")
+    track = np.loadtxt(real_maps_dir("esp") / "esp_centerline.csv", delimiter=",")
     loop = np.vstack([track[:, :2], track[:1, :2]])
     return scans, loop, track
 
@@ -326,12 +321,6 @@ def test_empty_map_is_cheap_and_shaped():
     check_consistent(lm)
     assert lm.as_track().shape == (0, 4)
     assert lm.visible_pairs.shape == (0, 2, 2)
-
-
-def test_yaml_defaults_match_the_dataclass():
-    data = read_yaml(CONFIG_DIR / "localmap.yaml")
-    assert set(data) == {f.name for f in dataclasses.fields(LocalMapParams)}
-    assert from_dict(LocalMapParams, data, "planner.localmap") == LocalMapParams()
 
 
 def test_invalid_params_raise():

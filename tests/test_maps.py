@@ -6,6 +6,7 @@ import contextlib
 import hashlib
 import shutil
 import threading
+import tomllib
 from collections.abc import Iterator
 from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
@@ -32,9 +33,11 @@ from lmrace.core.maps import (
     load_catalogue,
     load_circuit,
     read_centerline,
+    read_recipe,
     search_path,
     write_track,
 )
+from lmrace.core.maps.generator import _segments_cross
 from lmrace.core.track import Track
 
 SEED = 11
@@ -50,6 +53,9 @@ POLL_SECONDS = 0.02
 REPO = "owner/tracks repo"
 COMMIT = "0123456789abcdef0123456789abcdef01234567"
 BUNDLED = ("lmr1", "lmr2", "lmr3")
+CENTERLINE_TOLERANCE = 1e-6
+"""How far a regenerated centre line may be from the stored one (m): the CSV keeps
+micrometres."""
 
 
 def one_line(exc: pytest.ExceptionInfo[BaseException]) -> str:
@@ -172,6 +178,58 @@ def test_bundled_tracks_found() -> None:
         assert check_track(track) is None
 
 
+@pytest.mark.parametrize("name", BUNDLED)
+def test_recipe_remakes_bundled_track(name: str) -> None:
+    folder = BUNDLED_MAPS_DIR / name
+    recipe = read_recipe(folder / f"{name}.recipe.yaml")
+    assert recipe.name == name
+    points, widths, grid = generate_track(
+        recipe.name, recipe.seed, recipe.length, recipe.width, recipe.resolution
+    )
+    stored_points, stored_widths = read_centerline(folder / f"{name}_centerline.csv")
+    assert points.shape == stored_points.shape
+    assert np.abs(points - stored_points).max() <= CENTERLINE_TOLERANCE
+    assert np.abs(widths - stored_widths).max() <= CENTERLINE_TOLERANCE
+    stored = load_map_yaml(folder / f"{name}.yaml")
+    assert np.array_equal(grid.occupied, stored.occupied)
+    assert stored.resolution == pytest.approx(recipe.resolution)
+    assert stored.origin == pytest.approx(grid.origin)
+
+
+def test_packaging_leaves_the_package_list_to_setup_py() -> None:
+    """setup.py installs the top-level maps/ folder as lmrace._maps (BUNDLED_MAPS_DIR); a
+    package list in pyproject.toml would override setup.py's and drop the tracks."""
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    config = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]
+    assert "packages" not in config and "package-dir" not in config
+    assert "*/*" in config["package-data"]["lmrace._maps"]
+
+
+def test_recipe_files_are_not_tracks(tmp_path: Path) -> None:
+    shutil.copy(BUNDLED_MAPS_DIR / "lmr1" / "lmr1.recipe.yaml", tmp_path)
+    assert [r.name for r in list_tracks([tmp_path]) if r.where != "fetchable"] == []
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("name: x\nseed: 1\nlength: 60\nwidth: 2\n", "missing key 'resolution'"),
+        ("name: x\nseed: 1\nlength: 60\nwidth: 2\nresolution: 0.05\nspeed: 3\n", "'speed'"),
+        ("name: x\nseed: 1.5\nlength: 60\nwidth: 2\nresolution: 0.05\n", "'seed' must be"),
+        ("name: x\nseed: 1\nlength: long\nwidth: 2\nresolution: 0.05\n", "'length' must"),
+        ("- name\n- seed\n", "a recipe is a mapping"),
+        ("name: [unclosed\n", "cannot read recipe"),
+    ],
+)
+def test_malformed_recipe(tmp_path: Path, text: str, expected: str) -> None:
+    path = tmp_path / "x.recipe.yaml"
+    path.write_text(text)
+    with pytest.raises(TrackGenerationError) as exc:
+        read_recipe(path)
+    message = one_line(exc)
+    assert str(path) in message and expected in message
+
+
 # --------------------------------------------------------------------------- search order
 
 
@@ -251,8 +309,8 @@ def test_checks_detect_bad_tracks() -> None:
     tight = Track(np.column_stack([np.cos(theta), np.sin(theta)]), np.full((400, 2), 0.5))
     assert "radius" in check_track(tight)
     eight = 10.0 * np.column_stack([np.sin(theta), np.sin(theta) * np.cos(theta)])
-    assert maps._segments_cross([eight])
-    assert not maps._segments_cross([10.0 * np.column_stack([np.cos(theta), np.sin(theta)])])
+    assert _segments_cross([eight])
+    assert not _segments_cross([10.0 * np.column_stack([np.cos(theta), np.sin(theta)])])
 
 
 @pytest.mark.parametrize(

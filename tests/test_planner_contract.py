@@ -1,26 +1,35 @@
-"""Contract tests over every registered planner (the Planner protocol in planners/base.py)."""
+"""The planner contract over every registered planner, and planners from other packages."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
+import subprocess
+import sys
 import tempfile
+import textwrap
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import pytest
 
-from lmrace.core.experiment import planner_registry, resolve_config
+from lmrace.core.config import PlannerConfig
+from lmrace.core.experiment import resolve_config
 from lmrace.core.maps import BUNDLED_MAPS_DIR, find_track, load_circuit
 from lmrace.core.planners.base import (
     Action,
-    MapObservation,
-    Planner,
+    MapAccessError,
+    PlannerContext,
+    PlannerSpec,
     ScanObservation,
     build_planner,
 )
+from lmrace.core.planners.checker import PlannerCheckError, check_planner
+from lmrace.core.planners.registry import planner_registry
 
 REGISTRY = planner_registry()
 NAMES = sorted(REGISTRY)
+CACHE = tempfile.mkdtemp(prefix="lmrace-contract-")
 
 
 @pytest.fixture(scope="module")
@@ -28,21 +37,10 @@ def circuit():
     return load_circuit(find_track("lmr1", [BUNDLED_MAPS_DIR]))
 
 
-CACHE = tempfile.mkdtemp(prefix="lmrace-contract-")
-
-
-def make(name, circuit):
-    spec = REGISTRY[name]
+def config_of(spec):
     names = {f.name for f in dataclasses.fields(spec.config_cls)}
     overrides = [f"planner.cache_dir={CACHE}"] if "cache_dir" in names else []
-    cfg = resolve_config(spec, None, overrides)
-    return spec, cfg, build_planner(spec, cfg, track=circuit.track if spec.needs_map else None)
-
-
-def observation(spec, scan, speed, circuit):
-    if spec.needs_map:
-        return MapObservation(scan=scan, speed=speed, pose=circuit.track.start_pose)
-    return ScanObservation(scan=scan, speed=speed)
+    return resolve_config(spec, None, overrides)
 
 
 def test_the_paper_planners_are_registered():
@@ -50,41 +48,158 @@ def test_the_paper_planners_are_registered():
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_protocol(name, circuit):
-    spec, cfg, planner = make(name, circuit)
-    assert isinstance(planner, Planner)
-    assert type(planner).needs_map is spec.needs_map
-    planner.reset()
-    assert all(isinstance(v, int) for v in planner.stats().values())
+def test_check_planner_passes(name, circuit):
+    spec = REGISTRY[name]
+    check_planner(spec, circuit, config_of(spec))
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_bounded_actions_on_random_and_adversarial_scans(name, circuit):
-    spec, cfg, planner = make(name, circuit)
-    rng = np.random.default_rng(0)
-    n = cfg.lidar.num_beams
-    scans = [
-        rng.uniform(0.0, 30.0, n),
-        np.full(n, 30.0),
-        np.full(n, 0.2),
-        np.where(rng.random(n) < 0.1, np.nan, rng.uniform(0.5, 5.0, n)),
-        np.where(rng.random(n) < 0.1, np.inf, rng.uniform(0.5, 5.0, n)),
-    ]
-    for scan in scans:
-        for speed in (0.0, 3.0, 8.0):
-            action = planner.plan(observation(spec, scan, speed, circuit))
-            assert isinstance(action, Action)
-            assert math.isfinite(action.steer) and math.isfinite(action.speed)
-            assert abs(action.steer) <= cfg.vehicle.s_max + 1e-9
-            assert -1e-9 <= action.speed <= 20.0
+@pytest.mark.parametrize("name", [n for n in NAMES if not REGISTRY[n].needs_map])
+def test_mapless_planners_cannot_reach_the_map(name, circuit):
+    spec = REGISTRY[name]
+    seen = {}
+
+    def spy(ctx: PlannerContext):
+        for attr in ("track", "grid"):
+            try:
+                getattr(ctx, attr)
+            except MapAccessError:
+                seen[attr] = "refused"
+        return spec.factory(ctx)
+
+    build_planner(
+        dataclasses.replace(spec, factory=spy),
+        config_of(spec),
+        track=circuit.track,
+        grid=circuit.grid,
+    )
+    assert seen == {"track": "refused", "grid": "refused"}
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_deterministic(name, circuit):
-    spec, _, a = make(name, circuit)
-    _, _, b = make(name, circuit)
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        scan = rng.uniform(1.0, 10.0, 1080)
-        obs = observation(spec, scan, 2.0, circuit)
-        assert a.plan(obs) == b.plan(obs)
+# ------------------------------------------------------------- the checker finds faults
+
+
+@dataclass(frozen=True)
+class _Cfg(PlannerConfig):
+    pass
+
+
+class _Restless:
+    """Breaks the contract in two ways: it keeps state across reset, and steers too far."""
+
+    needs_map: ClassVar[bool] = False
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, obs: ScanObservation) -> Action:
+        self.calls += 1
+        return Action(0.05 * self.calls, 2.0)
+
+    def stats(self) -> dict[str, int]:
+        return {}
+
+
+class _Scribbler(_Restless):
+    def plan(self, obs: ScanObservation) -> Action:
+        obs.scan[0] = 0.0  # the scan is read-only
+        return Action(0.0, 1.0)
+
+
+def test_the_checker_reports_every_fault(circuit):
+    spec = PlannerSpec("restless", _Restless, _Cfg, lambda ctx: _Restless())
+    with pytest.raises(PlannerCheckError) as err:
+        check_planner(spec, circuit)
+    text = str(err.value)
+    assert "steering limit" in text and "reset()" in text
+    spec = PlannerSpec("scribbler", _Scribbler, _Cfg, lambda ctx: _Scribbler())
+    with pytest.raises(PlannerCheckError, match="plan raised ValueError"):
+        check_planner(spec, circuit)
+
+
+# ------------------------------------------------------------- a planner from elsewhere
+
+PACKAGE = {
+    "pyproject.toml": """
+        [build-system]
+        requires = ["setuptools"]
+        build-backend = "setuptools.build_meta"
+
+        [project]
+        name = "lmrace-test-planner"
+        version = "0.0.1"
+
+        [project.entry-points."lmrace.planners"]
+        straight-line = "lmrace_test_planner:SPEC"
+        """,
+    "lmrace_test_planner/__init__.py": '''
+        """A third-party planner: drive straight ahead at a configurable speed."""
+        from dataclasses import dataclass
+        from typing import ClassVar
+
+        from lmrace.core.config import PlannerConfig
+        from lmrace.core.planners.base import Action, PlannerSpec
+
+
+        @dataclass(frozen=True)
+        class StraightConfig(PlannerConfig):
+            speed: float = 2.0
+
+
+        class Straight:
+            needs_map: ClassVar[bool] = False
+
+            def __init__(self, speed):
+                self.speed = speed
+
+            def reset(self):
+                pass
+
+            def plan(self, obs):
+                return Action(0.0, float(self.speed))
+
+            def stats(self):
+                return {}
+
+
+        SPEC = PlannerSpec(
+            name="straight-line",
+            planner_cls=Straight,
+            config_cls=StraightConfig,
+            factory=lambda ctx: Straight(ctx.config.planner.speed),
+            summary="test package: straight ahead",
+        )
+        ''',
+}
+
+
+@pytest.mark.slow
+def test_a_planner_from_an_installed_package_is_listed_and_races(tmp_path):
+    src = tmp_path / "src"
+    for rel, text in PACKAGE.items():
+        path = src / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text))
+    target = tmp_path / "site"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+         "--target", str(target), str(src)],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin"}
+    lmrace = [sys.executable, "-m", "lmrace"]
+    listed = subprocess.run([*lmrace, "planners"], capture_output=True, text=True, env=env)
+    assert listed.returncode == 0, listed.stderr
+    assert "straight-line" in listed.stdout and "test package" in listed.stdout
+    out = tmp_path / "run"
+    raced = subprocess.run(
+        [*lmrace, "race", "-p", "straight-line", "-m", "lmr1", "-n", "1", "--no-plots",
+         "--out", str(out), "--set", "planner.speed=1.5", "--set", "simulator.time_limit=4"],
+        capture_output=True, text=True, env=env, cwd=tmp_path,
+    )  # fmt: skip
+    assert raced.returncode == 0, raced.stderr
+    laps = (out / "laps.csv").read_text().splitlines()
+    assert laps[1].startswith("straight-line,lmr1,0,")
+    assert np.isclose(float(laps[1].split(",")[8]), 1.5, atol=0.6)  # mean speed near 1.5

@@ -1,45 +1,78 @@
-"""Whole laps on the paper's aut track: every planner completes and beats the paper's time.
-
-The paper's lap times (Table II) on aut: local two-stage 18.85 s, global two-stage 18.52 s
-(mu 0.7), Follow-The-Gap 19.11 s (the paper author's FTG crashes on aut from the start).
+"""Whole laps on the paper's tracks: every planner completes, and the paper's planners beat
+the paper's lap time for the same planner at the same friction (Table II: local two-stage
+at mu 0.6, global two-stage at mu 0.7, Follow-The-Gap), with the seed-1 laps of wave 1
+unchanged.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pandas as pd
 import pytest
 
-from lmrace.core.experiment import planner_spec, resolve_config, run_race
+from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.maps import find_track, load_circuit
+from lmrace.core.planners.registry import planner_spec
+from lmrace.core.report.paper import paper_lap_time
+
+FIXTURES = Path(__file__).parent / "fixtures" / "wave1_aut_seed1"
+PLANNERS = ("local-two-stage", "global-two-stage", "ftg", "centreline-pp")
+PAPER_MU = {"local-two-stage": 0.6, "global-two-stage": 0.7, "ftg": None}
+"""The friction of the paper's runs (None: the planner assumes none)."""
+FTG_MARGIN = 1.01
+"""FTG's lap may be this much slower than the paper's: FTG is the paper's baseline, not
+lmrace's method, lmrace's laps are full laps (the paper's simulator stopped ~1 m before the
+line) and lmrace's FTG uses a continuous speed rule (see the README)."""
 
 
 @pytest.fixture(scope="module")
-def aut(real_maps_dir):
-    return load_circuit(find_track("aut", [real_maps_dir("aut")]))
+def circuits(real_maps_dir):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = load_circuit(find_track(name, [real_maps_dir(name)]))
+        return cache[name]
+
+    return get
 
 
-def lap0(circuit, planner, *overrides):
+def race(circuit, planner, laps, *overrides, seed=None, tmp=None):
     spec = planner_spec(planner)
-    return run_race(circuit, spec, resolve_config(spec, None, list(overrides)), laps=1).laps[0]
+    extra = list(overrides)
+    if tmp is not None and planner == "global-two-stage":
+        extra.append(f"planner.cache_dir={tmp}")
+    return run_race(circuit, spec, resolve_config(spec, None, extra, seed), laps=laps)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mu, paper", [(0.6, 18.85), (0.7, 18.85)])
-def test_local_two_stage_beats_the_paper(aut, mu, paper):
-    log = lap0(aut, "local-two-stage", f"planner.mu={mu}")
-    assert log.status == "complete"
-    assert log.lap_time < paper
-    assert log.stats["fallbacks"] <= 0.01 * log.steps
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_seed_1_laps_on_aut_are_those_of_wave_1(circuits, planner, tmp_path):
+    """The architecture change kept every number: laps.csv's wave-1 columns, bit for bit."""
+    result = race(circuits("aut"), planner, 3, seed=1, tmp=tmp_path)
+    old = pd.read_csv(FIXTURES / f"{planner}.laps.csv", dtype=str, keep_default_na=False)
+    new = pd.DataFrame(result.lap_rows()).astype(str)
+    for column in old.columns:
+        assert list(new[column]) == list(old[column]), column
 
 
 @pytest.mark.slow
-def test_global_two_stage_beats_the_paper(aut, tmp_path):
-    log = lap0(aut, "global-two-stage", "planner.mu=0.7", f"planner.cache_dir={tmp_path}")
+@pytest.mark.parametrize("map_name", ["aut", "esp", "gbr"])
+@pytest.mark.parametrize("planner", sorted(PAPER_MU))
+def test_paper_planners_beat_the_paper_at_the_papers_mu(circuits, planner, map_name, tmp_path):
+    mu = PAPER_MU[planner]
+    overrides = [] if mu is None else [f"planner.mu={mu}"]
+    log = race(circuits(map_name), planner, 1, *overrides, tmp=tmp_path).laps[0]
     assert log.status == "complete"
-    assert log.lap_time < 18.52
+    paper = paper_lap_time(planner, mu, map_name)
+    margin = FTG_MARGIN if planner == "ftg" else 1.0
+    assert log.lap_time < paper * margin, (log.lap_time, paper)
+    assert log.stats.get("fallbacks", 0) <= 0.01 * log.steps
 
 
 @pytest.mark.slow
-def test_follow_the_gap_completes_aut(aut):
-    log = lap0(aut, "ftg")
-    assert log.status == "complete"
-    assert log.lap_time < 19.5
+@pytest.mark.parametrize("map_name", ["esp", "gbr"])
+def test_the_reference_driver_completes(circuits, map_name):
+    log = race(circuits(map_name), "centreline-pp", 1).laps[0]
+    assert log.status == "complete" and 2.9 < log.max_speed < 3.1

@@ -6,12 +6,15 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from lmrace.core.config import RunConfig
-from lmrace.core.experiment import planner_spec, resolve_config, run_race, write_race
+from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.planners.base import Action, ScanObservation
+from lmrace.core.planners.registry import planner_spec
+from lmrace.core.results import COMPUTE_COLUMNS, LAPS_FILE, RUN_FILE, write_race
 from lmrace.core.simulator import Simulator, start_positions
 from lmrace.core.track import Track
 
@@ -89,5 +92,68 @@ def test_centreline_lap_on_esp(real_maps_dir, tmp_path):
     files_a = write_race(result, tmp_path / "a")
     files_b = write_race(again, tmp_path / "b")
     for fa, fb in zip(files_a, files_b, strict=True):
-        if fa.name != "config.yaml":
+        if fa.name == LAPS_FILE:  # identical but for the wall-clock compute times
+            a, b = pd.read_csv(fa), pd.read_csv(fb)
+            same = [c for c in a.columns if c not in COMPUTE_COLUMNS]
+            pd.testing.assert_frame_equal(a[same], b[same])
+        elif fa.name != RUN_FILE:  # run.yaml also names the command and the time
             assert fa.read_bytes() == fb.read_bytes()
+
+
+def test_reset_and_step_reproduce_run_lap_exactly():
+    """A fixed action sequence through reset/step gives run_lap's trace bit for bit."""
+    track, grid = corridor()
+    cfg = RunConfig()
+
+    class Scripted:
+        needs_map: ClassVar[bool] = False
+
+        def __init__(self):
+            self.k = 0
+
+        def reset(self):
+            self.k = 0
+
+        def plan(self, obs):
+            self.k += 1
+            return Action(0.05 * np.sin(0.3 * self.k), 2.0 + 0.02 * self.k)
+
+        def stats(self):
+            return {}
+
+    sim = Simulator(track, grid, cfg)
+    log = sim.run_lap(Scripted(), 0.0, rng=np.random.default_rng(5))
+    assert log.status == "crash" and log.steps > 50
+
+    again = Simulator(track, grid, cfg)
+    driver = Scripted()
+    obs = again.reset(0.0, np.random.default_rng(5))
+    rows, status = [], "running"
+    while status == "running":
+        state = again.state
+        action = driver.plan(obs)
+        rows.append(
+            [again.t, state[0], state[1], state[4], state[3], state[2], action.steer,
+             action.speed, again.s, state[5], state[6]]
+        )  # fmt: skip
+        step = again.step(action)
+        status, obs = step.status, step.obs
+    np.testing.assert_array_equal(np.array(rows), log.trace)
+    assert step.info.lap_time == log.lap_time and step.obs is None
+    with pytest.raises(RuntimeError):
+        again.step(Action(0.0, 0.0))
+
+
+def test_observations_carry_odometry_and_the_last_command():
+    track, grid = corridor()
+    sim = Simulator(track, grid, RunConfig())
+    obs = sim.reset(0.0)
+    assert (obs.speed, obs.yaw_rate, obs.steer_cmd, obs.speed_cmd) == (0.0, 0.0, 0.0, 0.0)
+    assert not obs.scan.flags.writeable
+    for _ in range(20):
+        step = sim.step(Action(0.2, 3.0))
+    obs = step.obs
+    assert obs.steer_cmd == 0.2 and obs.speed_cmd == 3.0
+    assert obs.speed == pytest.approx(step.info.state[3]) and obs.speed > 1.0
+    assert obs.yaw_rate == step.info.state[5] and obs.yaw_rate > 0.0  # turning left
+    assert not hasattr(obs, "pose")

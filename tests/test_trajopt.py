@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from lmrace.core import mincurv
+from lmrace.core.mincurv.spline import _layout
 from lmrace.core.track import Track
 from lmrace.core.trajopt import (
     CrossedNormalsError,
@@ -264,13 +266,36 @@ def test_fast_path_matches_cvxpy_on_local_segments(aut: Track) -> None:
 def test_fast_path_matches_cvxpy_on_a_chicane() -> None:
     pts = chicane()
     widths = np.full((pts.shape[0], 2), HALF_WIDTH)
-    for backend in ("cvxpy-clarabel", "cvxpy-osqp", "clarabel", "osqp-sparse"):
+    for backend in ("cvxpy-clarabel", "clarabel"):
         ref = min_curvature(
             pts, widths, closed=False, pin_start=True, params=LOCAL, backend=backend
         )
         fast = MinCurvSolver(LOCAL).solve(pts, widths, pin_start=True)
-        tol = 1e-4 if "osqp" not in backend else 2e-3
-        assert np.abs(fast.alpha - ref.alpha).max() < tol, backend
+        assert np.abs(fast.alpha - ref.alpha).max() < 1e-4, backend
+
+
+@pytest.mark.parametrize("backend", ["osqp-sparse", "cvxpy-osqp", "quadprog"])
+def test_unknown_backend_is_rejected(backend: str) -> None:
+    pts = chicane()
+    widths = np.full((pts.shape[0], 2), HALF_WIDTH)
+    with pytest.raises(ValueError, match="unknown backend"):
+        min_curvature(pts, widths, closed=False, params=LOCAL, backend=backend)  # type: ignore[arg-type]
+
+
+def test_runtime_does_not_import_cvxpy() -> None:
+    """cvxpy is a dev dependency: only the test oracle (``cvxpy-clarabel``) may load it."""
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "from lmrace.core.trajopt import MinCurvSolver, min_curvature\n"
+        "x = np.linspace(0.0, 12.0, 31)\n"
+        "pts = np.c_[x, 0.8 * np.sin(2 * np.pi * x / 12.0)]\n"
+        "w = np.full((31, 2), 0.9)\n"
+        "MinCurvSolver().solve(pts, w, pin_start=True)\n"
+        "min_curvature(pts, w, closed=False, backend='clarabel')\n"
+        "assert 'cvxpy' not in sys.modules, 'cvxpy imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_fast_solver_reuses_its_osqp_instance() -> None:
@@ -359,7 +384,7 @@ def test_aut_raceline_parity_settings(aut: Track) -> None:
 
 
 def test_fast_path_cache_is_per_size() -> None:
-    assert mincurv._layout(28, False) is mincurv._layout(28, False)
+    assert _layout(28, False) is _layout(28, False)
 
 
 # --------------------------------------------------------------------------- global planner
@@ -375,20 +400,16 @@ def test_global_two_stage_config_defaults_and_overrides() -> None:
     from lmrace.core.config import ConfigError, load_run_config
     from lmrace.core.planners.global_two_stage import GlobalTwoStageConfig
 
-    cfg = load_run_config(GlobalTwoStageConfig, "global-two-stage.yaml").planner
-    assert cfg == GlobalTwoStageConfig()  # the YAML holds the dataclass defaults
+    cfg = load_run_config(GlobalTwoStageConfig).planner
+    assert cfg == GlobalTwoStageConfig()
     assert (cfg.mu, cfg.v_max, cfg.lookahead_const, cfg.lookahead_speed) == (0.7, 8.0, 0.6, 0.0875)
     over = load_run_config(
-        GlobalTwoStageConfig,
-        "global-two-stage.yaml",
-        overrides=["planner.mu=0.6", "planner.localisation=true"],
+        GlobalTwoStageConfig, overrides=["planner.mu=0.6", "planner.localisation=true"]
     ).planner
     assert over.mu == 0.6 and over.localisation == "true"
     assert over.raceline_params().speed.mu == 0.6
     with pytest.raises(ConfigError):
-        load_run_config(
-            GlobalTwoStageConfig, "global-two-stage.yaml", overrides=["planner.localisation=pf"]
-        )
+        load_run_config(GlobalTwoStageConfig, overrides=["planner.mu=-1"])
 
 
 def test_global_two_stage_caches_its_raceline(tmp_path) -> None:
@@ -411,7 +432,7 @@ def test_global_two_stage_caches_its_raceline(tmp_path) -> None:
 
 
 def test_raceline_csv_format() -> None:
-    from lmrace.cli.raceline import raceline_csv_text
+    from lmrace.core.results import raceline_csv_text
 
     line = compute_raceline(ellipse_track())
     text = raceline_csv_text(line, "test").splitlines()

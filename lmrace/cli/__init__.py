@@ -1,7 +1,7 @@
 """The ``lmrace`` command line: a thin layer over :mod:`lmrace.core`.
 
 Each command group lives in its own module and imports heavy libraries (scipy, numba,
-cvxpy, matplotlib) inside the command, so ``lmrace --help`` answers quickly.
+matplotlib) inside the command, so ``lmrace --help`` answers quickly.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -86,3 +87,56 @@ def progress_bar(unit: str):
         console=err_console,
         transient=True,
     )
+
+
+def check_out_dir(path: Path) -> Path:
+    """``path`` as an output folder: refuse a file in its place before any work is done."""
+    if path.exists() and not path.is_dir():
+        raise LmraceError(f"--out {path}: exists and is not a folder")
+    return path
+
+
+ENV_MAPS = "LMRACE_MAPS"
+"""Colon-separated (os.pathsep) folders searched after ``--maps-dir``."""
+ENV_DATA_DIR = "LMRACE_DATA_DIR"
+"""Data root; the track cache is ``$LMRACE_DATA_DIR/tracks``."""
+CACHE_SUBDIR = "tracks"
+"""The track cache inside the data root or the user cache folder."""
+CWD_MAPS = "maps"
+"""The ``./maps`` folder of the working directory."""
+
+
+def default_cache_dir() -> Path:
+    """The track cache: ``$LMRACE_DATA_DIR/tracks`` or the platform's user cache."""
+    root = os.environ.get(ENV_DATA_DIR)
+    if root:
+        return Path(root).expanduser() / CACHE_SUBDIR
+    from lmrace.core.paths import user_cache_dir
+
+    return user_cache_dir(CACHE_SUBDIR)
+
+
+def env_maps_dirs() -> list[Path]:
+    """Folders named by ``$LMRACE_MAPS`` (empty entries ignored)."""
+    return [Path(p) for p in os.environ.get(ENV_MAPS, "").split(os.pathsep) if p.strip()]
+
+
+def track_folders(maps_dir: list[Path] | None, cache_dir: Path | None = None) -> list[Path]:
+    """The search path of every command: --maps-dir, $LMRACE_MAPS, ./maps, bundled, cache."""
+    from lmrace.core.maps import BUNDLED_MAPS_DIR, search_path
+
+    return search_path(
+        maps_dir or [],
+        env_maps_dirs(),
+        Path.cwd() / CWD_MAPS,
+        BUNDLED_MAPS_DIR,
+        cache_dir or default_cache_dir(),
+    )
+
+
+def load_circuit(name: str, maps_dir: list[Path] | None):
+    """Find and load a track the way every command does (search path incl. $LMRACE_MAPS)."""
+    from lmrace.core.maps import find_track
+    from lmrace.core.maps import load_circuit as load
+
+    return load(find_track(name, track_folders(maps_dir)))

@@ -8,6 +8,7 @@ write the outputs and print Table I. Heavy libraries are imported inside the com
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -16,9 +17,11 @@ import typer
 from lmrace.cli.common import (
     MapsDirOption,
     SetOption,
+    check_out_dir,
     console,
     default_results_dir,
     err_console,
+    load_circuit,
     progress_bar,
     user_errors,
 )
@@ -59,13 +62,12 @@ def parse_maps(text: str) -> list[str]:
     return list(names.values())
 
 
-def _run_with_progress(circuits, config, step):
-
-    from lmrace.core.extraction import StudyResult, run_map
+def _study_with_progress(circuits, config, step):
+    """:func:`~lmrace.core.extraction.run_study` under one progress bar per track."""
+    from lmrace.core.extraction import run_study
 
     sim = config.run.simulator
     period = sim.dt * sim.substeps
-    result = StudyResult(config=config)
     with progress_bar("scans") as progress:
         tasks = {
             c.name: progress.add_task(
@@ -74,22 +76,20 @@ def _run_with_progress(circuits, config, step):
             )
             for c in circuits
         }
-        for circuit in circuits:
-            task = tasks[circuit.name]
-            count = {"n": 0}
+        counts = dict.fromkeys(tasks, 0)
 
-            def on_step(lap: int, t: float, task=task, name=circuit.name, count=count) -> None:
-                count["n"] += 1
-                if count["n"] % PROGRESS_EVERY == 0:
-                    progress.update(
-                        task,
-                        completed=count["n"],
-                        description=f"extract on {name}: lap {lap} t={t:5.1f} s",
-                    )
+        def on_step(name: str, lap: int, t: float) -> None:
+            counts[name] += 1
+            if counts[name] % PROGRESS_EVERY == 0:
+                progress.update(
+                    tasks[name],
+                    completed=counts[name],
+                    description=f"extract on {name}: lap {lap} t={t:5.1f} s",
+                )
 
-            study = run_map(circuit, config, step, on_step)
-            progress.update(task, completed=study.n_steps, total=study.n_steps)
-            result.maps.append(study)
+        result = run_study(circuits, config, step, on_step)
+        for study in result.maps:
+            progress.update(tasks[study.name], completed=study.n_steps, total=study.n_steps)
     return result
 
 
@@ -176,14 +176,14 @@ def extract(
     --config FILE may hold the sections vehicle, simulator, lidar, planner (the
     centreline-pp driver) and localmap; --set localmap.w_max=2.2 changes one value.
     """
-    from lmrace.cli.race import load_circuit_cli
-    from lmrace.core.extraction import resolve_study_config, stats_rows, write_study
+    from lmrace.core.extraction import resolve_study_config, stats_rows
+    from lmrace.core.results import write_study
 
     cfg = resolve_study_config(config, set_ or [], seed=seed, speed=speed, laps=laps)
-    circuits = [load_circuit_cli(name, maps_dir) for name in parse_maps(maps)]
-    result = _run_with_progress(circuits, cfg, step)
-    out_dir = out or default_results_dir("extract")
-    write_study(result, out_dir)
+    circuits = [load_circuit(name, maps_dir) for name in parse_maps(maps)]
+    out_dir = check_out_dir(out or default_results_dir("extract"))
+    result = _study_with_progress(circuits, cfg, step)
+    write_study(result, out_dir, command=sys.argv)
     for study in result.maps:
         if study.note:
             err_console.print(f"[yellow]warning:[/] {study.note}", highlight=False)

@@ -7,8 +7,7 @@ The cache is ``--cache-dir``, else ``$LMRACE_DATA_DIR/tracks``, else the user ca
 its base URL can be replaced with ``$LMRACE_FETCH_URL`` (a pattern with ``{repository}``,
 ``{commit}`` and ``{path}``, e.g. a mirror).
 
-Other command modules build the same search path with :func:`track_folders` (alias
-``track_search_path``).
+Every command builds that search path with :func:`lmrace.cli.common.track_folders`.
 The heavy libraries (scipy, matplotlib, pooch) are imported inside the commands.
 """
 
@@ -20,21 +19,22 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from lmrace.cli.common import RESULTS_DIR, MapsDirOption, console, err_console, user_errors
+from lmrace.cli.common import (
+    CWD_MAPS,
+    RESULTS_DIR,
+    MapsDirOption,
+    console,
+    default_cache_dir,
+    err_console,
+    track_folders,
+    user_errors,
+)
 
 if TYPE_CHECKING:
     from lmrace.core.maps import CatalogueFile
 
-ENV_MAPS = "LMRACE_MAPS"
-"""Colon-separated (os.pathsep) folders searched after ``--maps-dir``."""
-ENV_DATA_DIR = "LMRACE_DATA_DIR"
-"""Data root; the track cache is ``$LMRACE_DATA_DIR/tracks``."""
 ENV_FETCH_URL = "LMRACE_FETCH_URL"
 """Replaces the download URL pattern of ``maps fetch``."""
-APP_NAME = "lmrace"
-CACHE_SUBDIR = "tracks"
-CWD_MAPS = "maps"
-"""The ``./maps`` folder of the working directory."""
 DEFAULT_SHOW_DIR = RESULTS_DIR / "maps"
 """Where ``maps show`` writes ``NAME.png`` by default."""
 DEFAULT_GENERATE_DIR = Path(CWD_MAPS)
@@ -55,38 +55,6 @@ CacheDirOption = Annotated[
         show_default=False,
     ),
 ]
-
-
-def default_cache_dir() -> Path:
-    """The track cache: ``$LMRACE_DATA_DIR/tracks`` or the platform's user cache."""
-    root = os.environ.get(ENV_DATA_DIR)
-    if root:
-        return Path(root).expanduser() / CACHE_SUBDIR
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir(APP_NAME)) / CACHE_SUBDIR
-
-
-def env_maps_dirs() -> list[Path]:
-    """Folders named by ``$LMRACE_MAPS`` (empty entries ignored)."""
-    return [Path(p) for p in os.environ.get(ENV_MAPS, "").split(os.pathsep) if p.strip()]
-
-
-def track_folders(maps_dir: list[Path] | None, cache_dir: Path | None = None) -> list[Path]:
-    """The search path of every command: --maps-dir, $LMRACE_MAPS, ./maps, bundled, cache."""
-    from lmrace.core.maps import BUNDLED_MAPS_DIR, search_path
-
-    return search_path(
-        maps_dir or [],
-        env_maps_dirs(),
-        Path.cwd() / CWD_MAPS,
-        BUNDLED_MAPS_DIR,
-        cache_dir or default_cache_dir(),
-    )
-
-
-track_search_path = track_folders
-"""Alias of :func:`track_folders` (the name other command modules use)."""
 
 
 def _display_folder(folder: Path) -> str:
@@ -154,7 +122,8 @@ def show_command(
 
     matplotlib.use("Agg")
     from lmrace.core.io import save_figure_atomic
-    from lmrace.core.maps import circuit_figure, find_track, load_circuit
+    from lmrace.core.maps import find_track, load_circuit
+    from lmrace.core.report.maps import circuit_figure
     from lmrace.errors import LmraceError
 
     circuit = load_circuit(find_track(name, track_folders(maps_dir, cache_dir)))
@@ -191,7 +160,7 @@ def fetch_command(
     cache_dir: CacheDirOption = None,
     timeout: Annotated[
         float | None,
-        typer.Option(help="Seconds to wait for the server [default: 30].", show_default=False),
+        typer.Option(help="Seconds to wait for the server (default 30).", show_default=False),
     ] = None,
 ) -> None:
     """Download tracks from their public sources into the cache (sha256 verified)."""
@@ -238,30 +207,71 @@ def fetch_command(
 @app.command("generate")
 @user_errors
 def generate_command(
-    name: Annotated[str, typer.Argument(help="Name of the new track (a file stem).")],
-    seed: Annotated[int, typer.Option("--seed", "-s", help="Random seed (same seed, same track).")],
+    name: Annotated[
+        str | None, typer.Argument(help="Name of the new track (a file stem).", show_default=False)
+    ] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(
+            "--seed", "-s", help="Random seed (same seed, same track).", show_default=False
+        ),
+    ] = None,
     length: Annotated[
         float | None,
-        typer.Option(help="Centre-line length (m) [default: 100].", show_default=False),
+        typer.Option(help="Centre-line length in m (default 100).", show_default=False),
     ] = None,
     width: Annotated[
-        float | None, typer.Option(help="Track width (m) [default: 2].", show_default=False)
+        float | None, typer.Option(help="Track width in m (default 2).", show_default=False)
     ] = None,
     resolution: Annotated[
         float | None,
-        typer.Option(help="Map resolution (m/pixel) [default: 0.05].", show_default=False),
+        typer.Option(help="Map resolution in m/pixel (default 0.05).", show_default=False),
+    ] = None,
+    recipe: Annotated[
+        Path | None,
+        typer.Option(
+            "--recipe",
+            help="A NAME.recipe.yaml giving the name, seed, length, width and resolution "
+            "(instead of NAME and the options): remakes that track exactly.",
+            show_default=False,
+        ),
     ] = None,
     out: Annotated[
-        Path, typer.Option("--out", "-o", help="Folder to write NAME.yaml/.png/_centerline.csv.")
-    ] = DEFAULT_GENERATE_DIR,
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Folder to write NAME.yaml/.png/_centerline.csv "
+            "(default ./maps; with --recipe, the recipe's folder).",
+            show_default=False,
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing files.")] = False,
 ) -> None:
-    """Generate a smooth, closed, non-self-intersecting track in the paper layout."""
-    from lmrace.core.maps import load_track, write_track
+    """Generate a smooth, closed, non-self-intersecting track in the paper layout, from
+    NAME and --seed or from a recipe file (maps/README.md)."""
+    from lmrace.core.maps import load_track, read_recipe, write_track
+    from lmrace.errors import LmraceError
 
     given = {"length": length, "width": width, "resolution": resolution}
     options = {key: value for key, value in given.items() if value is not None}
-    source = write_track(out, name, seed, overwrite=force, **options)
+    if recipe is not None:
+        if name is not None or seed is not None or options:
+            raise LmraceError(
+                "--recipe gives the name, seed, length, width and resolution: "
+                "give none of them with it"
+            )
+        made = read_recipe(recipe)
+        name = made.name
+        folder = out if out is not None else recipe.parent
+        source = write_track(
+            folder, name, made.seed, made.length, made.width, made.resolution, overwrite=force
+        )
+    elif name is None or seed is None:
+        raise LmraceError("give the track NAME and --seed, or --recipe FILE")
+    else:
+        folder = out if out is not None else DEFAULT_GENERATE_DIR
+        source = write_track(folder, name, seed, overwrite=force, **options)
     track = load_track(source)
     radius = 1.0 / float(abs(track.curvature).max())
     console.print(

@@ -1,7 +1,7 @@
 """``lmrace raceline``: the global planner's offline raceline of one track, as files.
 
-Computes the raceline with the ``global-two-stage`` planner's parameters (defaults from
-``configs/planners/global-two-stage.yaml``, then ``--config`` and ``--set planner.KEY=V``)
+Computes the raceline with the ``global-two-stage`` planner's parameters (its defaults,
+then ``--config`` and ``--set planner.KEY=V``)
 and writes, under ``--out`` (default ``results/raceline_<map>_<timestamp>/``):
 
 * ``<map>_raceline.csv``: the 7-column ``;``-separated format of the f1tenth racetracks
@@ -24,18 +24,16 @@ from lmrace.cli.common import (
     ConfigOption,
     MapsDirOption,
     SetOption,
+    check_out_dir,
     console,
     default_results_dir,
+    load_circuit,
     user_errors,
 )
 from lmrace.errors import LmraceError
 
 PLANNER = "global-two-stage"
 """The planner whose parameters the raceline uses."""
-COLUMNS = "s_m; x_m; y_m; psi_rad; kappa_radpm; vx_mps; ax_mps2"
-"""Column header of the racetracks-collection raceline format."""
-ROW_FORMAT = "%.7f"
-"""Number format of the CSV values."""
 
 MapOption = Annotated[str, typer.Option("--map", "-m", help="Track name.")]
 OutOption = Annotated[Path | None, typer.Option("--out", help="Output folder.")]
@@ -43,14 +41,6 @@ OutOption = Annotated[Path | None, typer.Option("--out", help="Output folder.")]
 
 class RacelineFailedError(LmraceError):
     """The raceline optimisation found no solution on this track."""
-
-
-def raceline_csv_text(raceline, title: str) -> str:
-    """The racetracks-collection CSV text of ``raceline`` (two comment lines, then rows)."""
-    lines = [f"# {title}", f"# {COLUMNS}"]
-    for row in raceline.rows():
-        lines.append("; ".join(ROW_FORMAT % value for value in row))
-    return "\n".join(lines) + "\n"
 
 
 def raceline(
@@ -64,28 +54,28 @@ def raceline(
     import numpy as np
     from rich.table import Table
 
-    from lmrace.cli.race import load_circuit_cli
-    from lmrace.core.experiment import planner_spec, resolve_config
-    from lmrace.core.io import write_text_atomic
+    from lmrace.core.experiment import resolve_config
+    from lmrace.core.planners.registry import planner_spec
     from lmrace.core.report.figures import plot_speed_path
+    from lmrace.core.results import write_raceline
     from lmrace.core.trajopt import TrajoptError, compute_raceline
 
     spec = planner_spec(PLANNER)
     cfg = resolve_config(spec, config, set_ or [])
     params = cfg.planner.raceline_params()  # type: ignore[attr-defined]
-    circuit = load_circuit_cli(map_name, maps_dir)
+    circuit = load_circuit(map_name, maps_dir)
     try:
         line = compute_raceline(circuit.track, params)
     except TrajoptError as exc:
         raise RacelineFailedError(f"no raceline on '{circuit.name}': {exc}") from None
-    out_dir = out or default_results_dir("raceline", circuit.name)
+    out_dir = check_out_dir(out or default_results_dir("raceline", circuit.name))
     stem = "".join(c if c.isalnum() else "_" for c in circuit.name)
     mu = params.speed.mu
     title = (
         f"lmrace raceline of {circuit.name}: mu {mu:g}, v_max {params.speed.v_max:g} m/s, "
         f"length {line.length:.2f} m, planned lap {line.lap_time:.2f} s ({params.profile})"
     )
-    csv_path = write_text_atomic(out_dir / f"{stem}_raceline.csv", raceline_csv_text(line, title))
+    csv_path = write_raceline(line, out_dir / f"{stem}_raceline.csv", title)
     closed_x = np.append(line.points[:, 0], line.points[0, 0])
     closed_y = np.append(line.points[:, 1], line.points[0, 1])
     closed_v = np.append(line.v, line.v[0])

@@ -61,7 +61,7 @@ def collides(
 ) -> bool:
     """Whether the body at ``pose`` touches an occupied/unknown cell or leaves the map.
 
-    Compiled with numba (nopython); about 1 us per call.
+    Compiled with numba (nopython); ``benchmarks/bench_lidar.py`` times it.
 
     Args:
         pose: (3,) float64 x, y (m, map frame) and yaw (rad) of the CoG.

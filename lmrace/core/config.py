@@ -1,8 +1,10 @@
 """Typed, frozen parameter sets and their YAML loading.
 
-Every number a user may want to change lives in one of these dataclasses; the defaults
-are read from the YAML files in ``lmrace/configs/`` (the paper's values), then a
-``--config FILE`` and repeatable ``--set section.key=value`` overrides are applied.
+Every number a user may want to change lives in one of these dataclasses, and its default
+is defined once, there (the paper's values, with the paper author's bugs fixed). A
+``--config FILE`` (the YAML files under the repository's ``configs/``: ``paper.yaml``,
+``author.yaml``, ...) and repeatable ``--set section.key=value`` overrides are applied on
+top, in that order.
 
 A run configuration has four sections::
 
@@ -11,7 +13,9 @@ A run configuration has four sections::
     lidar      LidarConfig      the scan simulator
     planner    <PlannerConfig>  the chosen planner's own dataclass (see ``planners/``)
 
-Unknown keys and values of the wrong type raise :class:`ConfigError` naming the key.
+A config file may also hold a ``planners`` section, one ``planner`` section per planner
+name, so that one file can configure every planner of an experiment. Unknown keys and
+values of the wrong type raise :class:`ConfigError` naming the key.
 """
 
 from __future__ import annotations
@@ -29,8 +33,10 @@ import yaml
 
 from lmrace.errors import LmraceError
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-"""Folder of the default YAML files shipped with the package."""
+RUN_SECTIONS = ("vehicle", "simulator", "lidar", "planner")
+"""The sections of a run configuration."""
+PLANNERS_SECTION = "planners"
+"""Config-file section holding one ``planner`` section per planner name."""
 
 
 class ConfigError(LmraceError):
@@ -41,7 +47,7 @@ class ConfigError(LmraceError):
 class VehicleParams:
     """The simulated F1TENTH car: single-track dynamic model, actuators and body.
 
-    Defaults (``configs/vehicle.yaml``) are the F1TENTH gym values used by the paper.
+    Defaults are the F1TENTH gym values used by the paper.
     """
 
     mu: float = 1.0489
@@ -192,11 +198,8 @@ class RunConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict of every value (what ``config.yaml`` of a run holds)."""
+        """Plain nested dict of every value (the ``params`` of a run's ``run.yaml``)."""
         return dataclasses.asdict(self)
-
-
-SECTION_FILES = {"vehicle": "vehicle.yaml", "simulator": "simulator.yaml", "lidar": "lidar.yaml"}
 
 
 # --------------------------------------------------------------------------- loading
@@ -353,60 +356,94 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return parts, value
 
 
-def _nest(parts: list[str], value: Any) -> dict[str, Any]:
+def nest(parts: typing.Sequence[str], value: Any) -> dict[str, Any]:
+    """``["a", "b"], v`` -> ``{"a": {"b": v}}``."""
     out: dict[str, Any] = {parts[-1]: value}
     for part in reversed(parts[:-1]):
         out = {part: out}
     return out
 
 
-def _deep_update(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def deep_update(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """A copy of ``base`` with the (nested) entries of ``extra`` replacing its own."""
     out = dict(base)
     for key, value in extra.items():
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _deep_update(out[key], value)
+            out[key] = deep_update(out[key], value)
         else:
             out[key] = value
     return out
 
 
-def load_run_config(
-    planner_cls: type[PlannerConfig],
-    planner_yaml: str | None,
+def load_layers(
     config_file: Path | None = None,
     overrides: typing.Sequence[str] = (),
-    config_dir: Path = CONFIG_DIR,
-) -> RunConfig:
-    """Resolve a run configuration: package defaults, then ``config_file``, then overrides.
+    planner_name: str | None = None,
+    extra_sections: typing.Sequence[str] = (),
+) -> dict[str, dict[str, Any]]:
+    """The user's parameter layers, merged: ``config_file``, then the overrides.
 
-    Args:
-        planner_cls: dataclass of the chosen planner's parameters.
-        planner_yaml: file name under ``config_dir/planners`` with the planner's defaults.
-        config_file: optional YAML with any of the sections ``vehicle``, ``simulator``,
-            ``lidar``, ``planner``.
-        overrides: ``section.key=value`` strings, applied last, in order.
-        config_dir: folder of the default YAML files.
+    A config file holds any of the sections ``vehicle``, ``simulator``, ``lidar``,
+    ``planner`` and ``planners`` (a mapping from planner name to that planner's section,
+    applied before ``planner`` for the planner ``planner_name``; the others are ignored),
+    plus the ``extra_sections`` a command accepts. Overrides are ``section.key=value``.
+
+    Returns:
+        section name -> mapping of the given values (defaults are not filled in).
+
+    Raises:
+        ConfigError: unreadable, empty or malformed file, unknown section, bad override.
     """
-    layers: dict[str, Any] = {}
-    for section, name in SECTION_FILES.items():
-        layers[section] = read_yaml(config_dir / name)
-    layers["planner"] = read_yaml(config_dir / "planners" / planner_yaml) if planner_yaml else {}
+    sections = (*RUN_SECTIONS, *extra_sections)
+    layers: dict[str, dict[str, Any]] = {name: {} for name in sections}
     if config_file is not None:
         user = read_yaml(config_file)
-        for section in user:
-            if section not in ("vehicle", "simulator", "lidar", "planner"):
-                raise ConfigError(f"{config_file}: unknown section '{section}'")
-            if not isinstance(user[section], dict):
+        if not user:
+            raise ConfigError(f"{config_file}: empty configuration file")
+        for section, values in user.items():
+            if section not in (*sections, PLANNERS_SECTION):
+                valid = ", ".join((*sections, PLANNERS_SECTION))
+                raise ConfigError(f"{config_file}: unknown section '{section}' (valid: {valid})")
+            if not isinstance(values, dict):
                 raise ConfigError(f"{config_file}: section '{section}' must be a mapping")
-        layers = _deep_update(layers, user)
+        per_planner = user.get(PLANNERS_SECTION, {})
+        for name, values in per_planner.items():
+            if not isinstance(values, dict):
+                raise ConfigError(
+                    f"{config_file}: {PLANNERS_SECTION}.{name} must be a mapping of that "
+                    "planner's parameters"
+                )
+        if planner_name is not None and planner_name in per_planner:
+            layers["planner"] = deep_update(layers["planner"], per_planner[planner_name])
+        for section in sections:
+            layers[section] = deep_update(layers[section], user.get(section, {}))
     for text in overrides:
         parts, value = parse_override(text)
-        if parts[0] not in ("vehicle", "simulator", "lidar", "planner"):
-            raise ConfigError(f"override '{text}': unknown section '{parts[0]}'")
-        layers = _deep_update(layers, _nest(parts, value))
+        if parts[0] not in sections:
+            valid = ", ".join(sections)
+            raise ConfigError(f"override '{text}': unknown section '{parts[0]}' (valid: {valid})")
+        layers = deep_update(layers, nest(parts, value))
+    return layers
+
+
+def run_config_from_dict(planner_cls: type[PlannerConfig], data: dict[str, Any]) -> RunConfig:
+    """A :class:`RunConfig` from nested values (missing values take their defaults)."""
     return RunConfig(
-        vehicle=from_dict(VehicleParams, layers["vehicle"], "vehicle"),
-        simulator=from_dict(SimConfig, layers["simulator"], "simulator"),
-        lidar=from_dict(LidarConfig, layers["lidar"], "lidar"),
-        planner=from_dict(planner_cls, layers["planner"], "planner"),
+        vehicle=from_dict(VehicleParams, data.get("vehicle", {}), "vehicle"),
+        simulator=from_dict(SimConfig, data.get("simulator", {}), "simulator"),
+        lidar=from_dict(LidarConfig, data.get("lidar", {}), "lidar"),
+        planner=from_dict(planner_cls, data.get("planner", {}), "planner"),
+    )
+
+
+def load_run_config(
+    planner_cls: type[PlannerConfig],
+    config_file: Path | None = None,
+    overrides: typing.Sequence[str] = (),
+    planner_name: str | None = None,
+) -> RunConfig:
+    """Resolve a run configuration: the dataclass defaults, then ``config_file``, then the
+    overrides (see :func:`load_layers`)."""
+    return run_config_from_dict(
+        planner_cls, load_layers(config_file, overrides, planner_name=planner_name)
     )

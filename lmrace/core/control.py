@@ -33,15 +33,24 @@ p_0..p_{N-1} (closed: the last point joins the first). With speed v:
 4. **Speed.** The path's speed profile at the nearest point, interpolated by t* (or, with
    ``speed_preview`` T > 0, the larger of that and the profile at the arc length s* + v T
    the car reaches T seconds later: a feed-forward for the lag of the speed controller
-   when accelerating, braking is left as planned); optionally capped by the author's
-   steering-based limit √(f g L / tan|δ|) (``friction_factor`` f, applied for
-   |δ| ≥ ``friction_min_steer``).
+   when accelerating, braking is left as planned); optionally capped by the steering speed
+   cap (below, ``cap_accel``, applied for |δ| ≥ ``cap_min_steer``).
+
+Steering speed cap (:func:`steer_speed_cap`). Steering δ drives an arc of curvature
+κ = tan|δ| / L; at speed v its lateral acceleration is v² κ, so the fastest speed at which
+that arc stays within a lateral acceleration a is
+
+    v_cap = √(a / κ) = √(a L / tan|δ|)                                      (speed cap)
+
+(the paper author's global planner: a = f g with f = 1.2; FTG's continuous speed rule and
+the local planner use the same law).
 
 The functions are pure (arrays in, numbers out); :class:`PurePursuit` adds the window state.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,10 +58,13 @@ import numpy as np
 __all__ = [
     "PurePursuit",
     "PurePursuitParams",
+    "clip_steer",
     "lookahead_point",
     "nearest_point",
     "pure_pursuit_steer",
+    "pursuit_steer",
     "speed_at",
+    "steer_speed_cap",
 ]
 
 STRAIGHT_EPS = 1e-6
@@ -71,12 +83,11 @@ class PurePursuitParams:
     """Wheelbase L (m)."""
     max_steer: float | None = 0.4
     """Steering clip (rad); None: no clip."""
-    friction_factor: float | None = None
-    """f of the speed cap √(f g L / tan|δ|) (author: 1.2 ART, 1.5 HEAD); None: no cap."""
-    friction_min_steer: float = 0.03
-    """|δ| below which the friction cap is not applied (rad)."""
-    g: float = 9.81
-    """Gravitational acceleration (m/s²)."""
+    cap_accel: float | None = None
+    """Lateral acceleration a of the steering speed cap √(a L / tan|δ|) (m/s²; the
+    author's 1.2 g = 11.772 ART, 1.5 g HEAD); None: no cap."""
+    cap_min_steer: float = 0.03
+    """|δ| below which the steering speed cap is not applied (rad)."""
     search_window: float = 3.0
     """Half-length of path searched around the previous nearest point (m)."""
     rescan_distance: float = 1.0
@@ -222,6 +233,52 @@ def pure_pursuit_steer(pose: np.ndarray, point: np.ndarray, wheelbase: float) ->
     return float(np.arctan(2.0 * wheelbase * y_la / ell2))
 
 
+def clip_steer(steer: float, max_steer: float | None) -> float:
+    """``steer`` clipped to ±``max_steer`` (no clip for None)."""
+    if max_steer is None:
+        return steer
+    return min(max(steer, -max_steer), max_steer)
+
+
+def pursuit_steer(
+    path: np.ndarray,
+    pose: np.ndarray,
+    closed: bool,
+    nearest: tuple[int, float],
+    distance: float,
+    wheelbase: float,
+    max_steer: float | None,
+    _seg: _Segments | None = None,
+) -> tuple[float, np.ndarray]:
+    """Steps 2-3: the clipped pure-pursuit steering for the car at ``pose`` on ``path``.
+
+    Args:
+        path: (N, 2) path points (the frame of ``pose``).
+        pose: (3,) x, y (m), yaw (rad) of the car.
+        closed: whether the path is a loop.
+        nearest: (i, t) of the car's nearest path point (:func:`nearest_point`).
+        distance: lookahead distance l_d (m).
+        wheelbase: L (m).
+        max_steer: steering clip (rad) or None.
+
+    Returns:
+        (steering angle (rad), the (2,) lookahead point).
+    """
+    i, t = nearest
+    point, _, _ = lookahead_point(path, pose[:2], closed, i, t, distance, _seg)
+    steer = pure_pursuit_steer(pose, point, wheelbase)
+    return clip_steer(steer, max_steer), point
+
+
+def steer_speed_cap(steer: float, accel: float, wheelbase: float) -> float:
+    """v_cap = √(a L / tan|δ|): the speed at which the steered arc has lateral
+    acceleration ``accel`` (module docstring); inf for straight steering (m/s)."""
+    tan = math.tan(abs(steer))
+    if tan <= 0.0:
+        return math.inf
+    return math.sqrt(accel * wheelbase / tan)
+
+
 def speed_at(speeds: np.ndarray, closed: bool, index: int, t: float) -> float:
     """The profile speed between point ``index`` and the next, interpolated by ``t``."""
     n = speeds.shape[0]
@@ -294,20 +351,17 @@ class PurePursuit:
     def control(self, pose: np.ndarray, speed: float) -> tuple[float, float]:
         """(steering angle, speed command) for the car at ``pose`` (x, y, yaw) and ``speed``."""
         prm = self.params
-        position = np.asarray(pose[:2], dtype=float)
-        i, t, offset = self.nearest(position)
+        pose = np.asarray(pose, dtype=float)
+        i, t, offset = self.nearest(pose[:2])
         l_d = max(prm.l_c + prm.l_s * max(float(speed), 0.0), prm.offset_gain * offset)
-        point, _, _ = lookahead_point(self.path, position, self.closed, i, t, l_d, self._seg)
-        self.lookahead = point
-        steer = pure_pursuit_steer(np.asarray(pose, dtype=float), point, prm.wheelbase)
-        if prm.max_steer is not None:
-            steer = float(np.clip(steer, -prm.max_steer, prm.max_steer))
+        steer, self.lookahead = pursuit_steer(
+            self.path, pose, self.closed, (i, t), l_d, prm.wheelbase, prm.max_steer, self._seg
+        )
         v_cmd = speed_at(self.speeds, self.closed, i, t)
         if prm.speed_preview > 0.0:
             s_car = self._s[i] + t * self._seg.length[i]
             ahead = self.speed_at_s(s_car + prm.speed_preview * max(float(speed), 0.0))
             v_cmd = max(v_cmd, ahead)
-        if prm.friction_factor is not None and abs(steer) >= prm.friction_min_steer:
-            v_cap = np.sqrt(prm.friction_factor * prm.g * prm.wheelbase / np.tan(abs(steer)))
-            v_cmd = min(v_cmd, float(v_cap))
+        if prm.cap_accel is not None and abs(steer) >= prm.cap_min_steer:
+            v_cmd = min(v_cmd, steer_speed_cap(steer, prm.cap_accel, prm.wheelbase))
         return steer, v_cmd

@@ -1,91 +1,37 @@
-"""Runs of one planner on one track, and the files they leave behind.
+"""Running experiments: one race (planner x track x laps), and grids of races.
 
-A run directory holds::
+* :func:`run_race` races one planner for some laps on one track and returns a
+  :class:`~lmrace.core.results.RaceResult` (lap 0 from the track's start pose, later laps
+  from random arc lengths shared by every planner with the same seed).
+* :class:`RunRequest` names one run of a grid (planner, track, laps, seed, overrides);
+  :func:`execute` runs one and writes its run folder; :func:`run_grid` runs many, in this
+  process or in ``jobs`` worker processes (joblib), each writing its own folder.
+* :func:`load_experiment` reads an experiment definition (``configs/experiments/*.yaml``)
+  into run requests.
 
-    config.yaml                  the resolved configuration, the seed and the start list
-    laps.csv                     one row per lap (LAP_COLUMNS, then the planner's counters)
-    traces/<planner>_<map>_lap<k>.csv   one row per planner step (TRACE_COLUMNS)
-    lap<k>.png                   the lap's path coloured by speed (written by the CLI)
-
-Every file is written atomically (temp file + rename); :func:`read_trace` reads a trace
-back, so figures can be regenerated from the files alone.
+The planner's compute time is always measured (its ``perception``/``planning`` sections
+and the whole ``plan`` call); the simulator's own components only when ``sim_timers``
+records (``lmrace profile``).
 """
 
 from __future__ import annotations
 
-import importlib
-import io
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
-from lmrace import __version__
-from lmrace.core.config import RunConfig, load_run_config
-from lmrace.core.io import write_text_atomic
-from lmrace.core.planners.base import REGISTRY, PlannerSpec, UnknownPlannerError, build_planner
-from lmrace.core.simulator import (
-    TRACE_COLUMNS,
-    LapLog,
-    Simulator,
-    noise_generators,
-    start_positions,
-)
+from lmrace.core.config import ConfigError, RunConfig, load_run_config, read_yaml
+from lmrace.core.planners.base import PlannerSpec, build_planner
+from lmrace.core.planners.registry import planner_spec
+from lmrace.core.results import RaceResult, write_race
+from lmrace.core.simulator import LapLog, Simulator, noise_generators, start_positions
 from lmrace.core.timing import NULL_TIMERS, Timers
 
 if TYPE_CHECKING:
     from lmrace.core.maps import Circuit
-
-PLANNER_MODULES = (
-    "lmrace.core.planners.centreline_pp",
-    "lmrace.core.planners.ftg",
-    "lmrace.core.planners.global_two_stage",
-    "lmrace.core.planners.local_two_stage",
-)
-"""Modules that register planners when imported."""
-
-LAP_COLUMNS = (
-    "planner",
-    "map",
-    "lap",
-    "seed",
-    "start_s",
-    "status",
-    "lap_time_s",
-    "progress_m",
-    "mean_speed",
-    "max_speed",
-    "steps",
-)
-"""Leading columns of ``laps.csv``; the planner's counters follow."""
-
-
-def planner_registry() -> dict[str, PlannerSpec]:
-    """Import every planner module that exists and return the registry."""
-    for name in PLANNER_MODULES:
-        try:
-            importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-    return REGISTRY
-
-
-def planner_spec(name: str) -> PlannerSpec:
-    """The registry entry of ``name``; an unknown name raises UnknownPlannerError."""
-    registry = planner_registry()
-    if name not in registry:
-        import difflib
-
-        close = difflib.get_close_matches(name, list(registry), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise UnknownPlannerError(
-            f"unknown planner '{name}' (available: {', '.join(sorted(registry))}){hint}"
-        )
-    return registry[name]
 
 
 def resolve_config(
@@ -98,44 +44,33 @@ def resolve_config(
     extra = list(overrides)
     if seed is not None:
         extra.append(f"simulator.seed={int(seed)}")
-    return load_run_config(spec.config_cls, spec.yaml_file, config_file, extra)
+    return load_run_config(spec.config_cls, config_file, extra, planner_name=spec.name)
 
 
-@dataclass
-class RaceResult:
-    """The laps of one planner on one track, with everything needed to write them."""
+def shared_config(
+    spec: PlannerSpec,
+    config_file: Path | None = None,
+    overrides: Sequence[str] = (),
+    seed: int | None = None,
+) -> tuple[RunConfig, list[str]]:
+    """A second planner's configuration for a side-by-side run: the same file and vehicle,
+    simulator and lidar overrides, and of the planner overrides those its own parameters
+    accept (``mu``, ...).
 
-    planner: str
-    map_name: str
-    config: RunConfig
-    starts: np.ndarray
-    laps: list[LapLog]
-
-    @property
-    def seed(self) -> int:
-        """The run seed."""
-        return self.config.simulator.seed
-
-    def lap_rows(self) -> list[dict[str, object]]:
-        """One dict per lap with :data:`LAP_COLUMNS` and the planner counters."""
-        rows = []
-        for log in self.laps:
-            row: dict[str, object] = {
-                "planner": self.planner,
-                "map": self.map_name,
-                "lap": log.lap,
-                "seed": self.seed,
-                "start_s": round(log.start_s, 6),
-                "status": log.status,
-                "lap_time_s": round(log.lap_time, 6),
-                "progress_m": round(log.progress, 6),
-                "mean_speed": round(log.mean_speed, 6),
-                "max_speed": round(log.max_speed, 6),
-                "steps": log.steps,
-            }
-            row.update(log.stats)
-            rows.append(row)
-        return rows
+    Returns:
+        (configuration, the planner overrides it ignores).
+    """
+    kept, ignored = [], []
+    for text in overrides:
+        try:
+            resolve_config(spec, None, [text])
+        except ConfigError:
+            if not text.strip().startswith("planner."):
+                raise
+            ignored.append(text)
+            continue
+        kept.append(text)
+    return resolve_config(spec, config_file, kept, seed), ignored
 
 
 def run_race(
@@ -143,24 +78,31 @@ def run_race(
     spec: PlannerSpec,
     config: RunConfig,
     laps: int,
-    timers: Timers = NULL_TIMERS,
+    timers: Timers | None = None,
+    sim_timers: Timers = NULL_TIMERS,
     on_step: Callable[[int, float], None] | None = None,
+    on_lap: Callable[[LapLog], None] | None = None,
+    snapshots: bool = False,
 ) -> RaceResult:
     """Race ``laps`` laps of the planner ``spec`` on ``circuit``.
 
     Args:
         circuit: the track and its occupancy grid.
-        spec: the planner to build (a map-based planner receives the track).
+        spec: the planner to build (a map-based planner receives the track and grid).
         config: the resolved configuration; ``config.simulator.seed`` seeds the run.
         laps: number of laps; lap 0 starts at the track's start pose, later ones at random.
-        timers: per-component timers (``lmrace profile``).
+        timers: the planner's timers (default: a fresh, recording one).
+        sim_timers: the simulator's component timers (``lmrace profile``).
         on_step: called with (lap index, simulated time) after every planner step.
+        on_lap: called with each finished lap's log, in order (to write lap by lap).
+        snapshots: keep the planner's ``snapshot()`` of every step of lap 0 (figures).
     """
     if laps < 1:
         raise ValueError("laps must be >= 1")
-    sim = Simulator(circuit.track, circuit.grid, config, timers)
+    timers = Timers() if timers is None else timers
+    sim = Simulator(circuit.track, circuit.grid, config, sim_timers)
     planner = build_planner(
-        spec, config, track=circuit.track if spec.needs_map else None, timers=timers
+        spec, config, track=circuit.track, grid=circuit.grid, timers=timers
     )
     seed = config.simulator.seed
     starts = start_positions(seed, laps, circuit.track.length)
@@ -168,66 +110,191 @@ def run_race(
     logs = []
     for lap, (s0, rng) in enumerate(zip(starts, rngs, strict=True)):
         callback = None if on_step is None else (lambda t, lap=lap: on_step(lap, t))
-        logs.append(sim.run_lap(planner, float(s0), lap=lap, rng=rng, on_step=callback))
+        log = sim.run_lap(
+            planner,
+            float(s0),
+            lap=lap,
+            rng=rng,
+            on_step=callback,
+            timers=timers,
+            snapshots=snapshots and lap == 0,
+        )
+        logs.append(log)
+        if on_lap is not None:
+            on_lap(log)
     return RaceResult(spec.name, circuit.name, config, starts, logs)
 
 
-def _csv_text(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    buf = io.StringIO()
-    buf.write(",".join(header) + "\n")
-    for row in rows:
-        buf.write(",".join(_fmt(v) for v in row) + "\n")
-    return buf.getvalue()
+def progress_and_speed(log: LapLog, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """(distance driven along the centre line since the start (m), speed (m/s)) per step."""
+    from lmrace.core.simulator import T_S, T_V
+
+    s = np.unwrap(log.trace[:, T_S], period=length)
+    return s - s[0], log.trace[:, T_V]
 
 
-def _fmt(value: object) -> str:
-    if isinstance(value, float | np.floating):
-        return repr(float(value))
-    return str(value)
+# --------------------------------------------------------------------------- grids
 
 
-def trace_name(planner: str, map_name: str, lap: int) -> str:
-    """File name of a lap trace."""
-    return f"{planner}_{map_name}_lap{lap}.csv"
+@dataclass(frozen=True)
+class RunRequest:
+    """One run of a grid.
 
-
-def write_race(
-    result: RaceResult, out_dir: Path, extra: dict[str, object] | None = None
-) -> list[Path]:
-    """Write ``config.yaml``, ``laps.csv`` and the traces of ``result`` under ``out_dir``.
-
-    Returns the paths written. Each file is complete or absent (atomic writes).
+    Attributes:
+        planner: registry name.
+        map: track name (found on the search path given to :func:`execute`).
+        laps: laps to race.
+        seed: run seed.
+        overrides: ``section.key=value`` strings.
+        config_file: optional YAML configuration applied before the overrides.
+        tag: the run folder's name (default: planner, map, overrides and seed).
     """
-    out_dir = Path(out_dir)
-    (out_dir / "traces").mkdir(parents=True, exist_ok=True)
-    written = []
-    meta = {
-        "lmrace_version": __version__,
-        "planner": result.planner,
-        "map": result.map_name,
-        "laps": len(result.laps),
-        "seed": result.seed,
-        "start_s": [float(s) for s in result.starts],
-        "config": result.config.to_dict(),
-    }
-    if extra:
-        meta.update(extra)
-    written.append(
-        write_text_atomic(out_dir / "config.yaml", yaml.safe_dump(meta, sort_keys=False))
-    )
-    rows = result.lap_rows()
-    header = list(LAP_COLUMNS)
-    for row in rows:
-        header += [k for k in row if k not in header]
-    text = _csv_text(header, [[row.get(h, "") for h in header] for row in rows])
-    written.append(write_text_atomic(out_dir / "laps.csv", text))
-    for log in result.laps:
-        path = out_dir / "traces" / trace_name(result.planner, result.map_name, log.lap)
-        written.append(write_text_atomic(path, _csv_text(TRACE_COLUMNS, log.trace.tolist())))
-    return written
+
+    planner: str
+    map: str
+    laps: int = 5
+    seed: int = 12345
+    overrides: tuple[str, ...] = ()
+    config_file: str | None = None
+    tag: str = ""
+
+    def folder_name(self) -> str:
+        """The run folder's name."""
+        if self.tag:
+            return self.tag
+        parts = [self.planner, self.map, *(o.replace("planner.", "") for o in self.overrides)]
+        parts.append(f"seed{self.seed}")
+        return "_".join("".join(c if c.isalnum() or c in "-." else "-" for c in p) for p in parts)
 
 
-def read_trace(path: Path) -> dict[str, np.ndarray]:
-    """Read a trace CSV written by :func:`write_race` into columns."""
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return {name: data[:, i] for i, name in enumerate(TRACE_COLUMNS)}
+@dataclass(frozen=True)
+class RunRecord:
+    """What a finished grid run returns: where its folder is and a one-line summary."""
+
+    request: RunRequest
+    folder: Path
+    completed: int
+    laps: int
+    mean_lap_time: float
+    error: str = ""
+
+
+@dataclass
+class Experiment:
+    """An experiment definition: the grid of runs and where its parameters come from."""
+
+    name: str
+    requests: list[RunRequest] = field(default_factory=list)
+    description: str = ""
+
+
+def execute(
+    request: RunRequest,
+    track_folders: Sequence[str | Path],
+    out_root: Path,
+    command: Sequence[str] | None = None,
+) -> RunRecord:
+    """Run one request and write its run folder under ``out_root``."""
+    from lmrace.core.maps import find_track, load_circuit
+
+    circuit = load_circuit(find_track(request.map, [Path(p) for p in track_folders]))
+    spec = planner_spec(request.planner)
+    config_file = Path(request.config_file) if request.config_file else None
+    cfg = resolve_config(spec, config_file, request.overrides, request.seed)
+    result = run_race(circuit, spec, cfg, request.laps)
+    folder = Path(out_root) / request.folder_name()
+    write_race(result, folder, command=command)
+    done = [log.lap_time for log in result.laps if log.status == "complete"]
+    mean = float(np.mean(done)) if done else float("nan")
+    return RunRecord(request, folder, len(done), len(result.laps), mean)
+
+
+def run_grid(
+    requests: Sequence[RunRequest],
+    track_folders: Sequence[str | Path],
+    out_root: Path,
+    jobs: int = 1,
+    on_done: Callable[[RunRecord], None] | None = None,
+    command: Sequence[str] | None = None,
+) -> list[RunRecord]:
+    """Run every request; ``jobs`` > 1 uses that many joblib worker processes.
+
+    Records are returned in the order of ``requests``; ``on_done`` is called as each one
+    finishes (in completion order with workers).
+    """
+    folders = [str(p) for p in track_folders]
+    if jobs <= 1:
+        records = []
+        for request in requests:
+            record = execute(request, folders, out_root, command)
+            if on_done is not None:
+                on_done(record)
+            records.append(record)
+        return records
+    from joblib import Parallel, delayed
+
+    parallel = Parallel(n_jobs=jobs, return_as="generator_unordered")
+    tasks = (delayed(_indexed)(i, r, folders, out_root, command) for i, r in enumerate(requests))
+    indexed = parallel(tasks)
+    out: list[RunRecord | None] = [None] * len(requests)
+    for i, record in indexed:
+        out[i] = record
+        if on_done is not None:
+            on_done(record)
+    return [r for r in out if r is not None]
+
+
+def _indexed(
+    i: int, request: RunRequest, folders: list[str], out_root: Path, command: Any
+) -> tuple[int, RunRecord]:
+    return i, execute(request, folders, out_root, command)
+
+
+def load_experiment(path: Path) -> Experiment:
+    """Read an experiment definition::
+
+        description: the paper's Table II
+        config: ../paper.yaml          # optional, relative to this file
+        maps: [aut, esp, gbr]
+        laps: 5
+        seeds: [12345]
+        runs:
+          - planner: local-two-stage
+            set: [planner.mu=0.6]
+          - planner: ftg
+
+    Every run is raced on every map with every seed.
+
+    Raises:
+        ConfigError: a missing or malformed entry.
+    """
+    path = Path(path)
+    doc = read_yaml(path)
+    name = path.stem
+    try:
+        maps = [str(m) for m in doc["maps"]]
+        runs = list(doc["runs"])
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path}: an experiment needs 'maps' and 'runs' lists") from None
+    laps = int(doc.get("laps", 5))
+    seeds = [int(s) for s in doc.get("seeds", [12345])]
+    config = doc.get("config")
+    config_file = str((path.parent / config).resolve()) if config else None
+    requests = []
+    for entry in runs:
+        if not isinstance(entry, dict) or "planner" not in entry:
+            raise ConfigError(f"{path}: every run needs a 'planner'")
+        sets = tuple(str(s) for s in entry.get("set", []))
+        for map_name in maps:
+            for seed in seeds:
+                requests.append(
+                    RunRequest(
+                        planner=str(entry["planner"]),
+                        map=map_name,
+                        laps=int(entry.get("laps", laps)),
+                        seed=seed,
+                        overrides=sets,
+                        config_file=config_file,
+                    )
+                )
+    return Experiment(name=name, requests=requests, description=str(doc.get("description", "")))

@@ -27,47 +27,41 @@ A step whose local map is shorter than :data:`MIN_MAP_LENGTH` (or empty) is flag
 ``empty``. Table I (:func:`stats_rows`) summarises the per-step rows of each track; its
 error columns are the mean and 95th percentile over the scans of the per-step means.
 
-Outputs of :func:`write_study` under one folder (every file atomic)::
+The outputs under one folder (every file atomic)::
 
     localmap_steps.csv            one row per planner step (STEP_COLUMNS)
     localmap_stats.csv / .md      Table I (STATS_COLUMNS), .md also with the paper's values
     length_vs_curvature_<map>.png visible + projected length over progress, curvature below
     extraction_<map>.png          the four-panel extraction figure of one scan
     timing.csv                    TIMING_COLUMNS of the extraction: all maps, then per map
-    config.yaml                   resolved configuration, seed, starts, figure steps, laps
+    run.yaml                      kind "extract": configuration, seed, starts, figure steps
 
-This module never prints; the CLI (``lmrace extract``) reports.
+(written by :func:`lmrace.core.results.write_study`). This module never prints; the CLI
+(``lmrace extract``) reports.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import yaml
 
-from lmrace import __version__
 from lmrace.core.config import (
-    CONFIG_DIR,
     ConfigError,
     RunConfig,
     from_dict,
+    load_layers,
     merge,
-    parse_override,
-    read_yaml,
+    run_config_from_dict,
 )
-from lmrace.core.io import write_text_atomic
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
 from lmrace.core.planners.base import Action, MapObservation, Planner, build_planner
 from lmrace.core.simulator import LapLog, Simulator, noise_generators, start_positions
-from lmrace.core.timing import TIMING_COLUMNS, Timers
+from lmrace.core.timing import Timers
 
 if TYPE_CHECKING:
     from lmrace.core.maps import Circuit
@@ -75,10 +69,6 @@ if TYPE_CHECKING:
 
 DRIVER = "centreline-pp"
 """The reference driver of the study (pure pursuit on the true centre line)."""
-LOCALMAP_YAML = "localmap.yaml"
-"""Defaults of :class:`LocalMapParams` under :data:`~lmrace.core.config.CONFIG_DIR`."""
-RUN_SECTIONS = ("vehicle", "simulator", "lidar", "planner")
-"""Sections of the run configuration (``planner`` holds the driver's parameters)."""
 LOCALMAP_SECTION = "localmap"
 """Section of the configuration holding the :class:`LocalMapParams`."""
 MIN_MAP_LENGTH = 2.0
@@ -89,8 +79,6 @@ ERROR_PERCENTILE = 95.0
 """Percentile of the per-scan centre errors reported in Table I (%)."""
 NS_PER_US = 1e3
 """Nanoseconds per microsecond."""
-CSV_DECIMALS = 6
-"""Decimals of the floats written to the CSV files."""
 
 STEP_COLUMNS = (
     "map",
@@ -147,12 +135,6 @@ Lengths are over all scans of the map (``total_m``; ``std_m`` is the population 
 deviation). Error columns are the mean and the :data:`ERROR_PERCENTILE` percentile over
 the scans of the per-step means, ignoring scans where the part is absent."""
 
-PAPER_TABLE_I = {
-    "aut": (11.05, 4.52, 3.44, 21.35),
-    "esp": (11.10, 4.76, 2.57, 25.96),
-    "gbr": (11.03, 4.77, 2.64, 25.96),
-}
-"""The paper's Table I: map -> (mean, std, min, max) local-map length (m)."""
 
 
 class ExtractionError(ConfigError):
@@ -190,7 +172,7 @@ class StudyConfig:
         return float(getattr(self.run.planner, "speed", float("nan")))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain nested dict of every value (what ``config.yaml`` holds)."""
+        """Plain nested dict of every value."""
         return {
             "driver": self.driver,
             "laps": self.laps,
@@ -198,13 +180,6 @@ class StudyConfig:
             "config": self.run.to_dict(),
             LOCALMAP_SECTION: dataclasses.asdict(self.localmap),
         }
-
-
-def _nest(parts: Sequence[str], value: Any) -> dict[str, Any]:
-    out: dict[str, Any] = {parts[-1]: value}
-    for part in reversed(parts[:-1]):
-        out = {part: out}
-    return out
 
 
 def resolve_study_config(
@@ -232,31 +207,14 @@ def resolve_study_config(
             laps < 1, or ``localmap.max_range`` above ``lidar.max_range`` (no-return
             beams would then be taken for walls).
     """
-    from lmrace.core.experiment import planner_spec, resolve_config
+    from lmrace.core.planners.registry import planner_spec
 
     if laps < 1:
         raise ExtractionError(f"laps must be >= 1, got {laps}")
     spec = planner_spec(driver)
-    run = resolve_config(spec)
-    localmap = from_dict(LocalMapParams, read_yaml(CONFIG_DIR / LOCALMAP_YAML), LOCALMAP_SECTION)
-    if config_file is not None:
-        user = read_yaml(config_file)
-        for section, values in user.items():
-            if section not in (*RUN_SECTIONS, LOCALMAP_SECTION):
-                raise ConfigError(f"{config_file}: unknown section '{section}'")
-            if not isinstance(values, dict):
-                raise ConfigError(f"{config_file}: section '{section}' must be a mapping")
-        run = merge(run, {k: v for k, v in user.items() if k in RUN_SECTIONS})
-        localmap = merge(localmap, user.get(LOCALMAP_SECTION, {}), LOCALMAP_SECTION)
-    for text in overrides:
-        parts, value = parse_override(text)
-        if parts[0] == LOCALMAP_SECTION:
-            localmap = merge(localmap, _nest(parts[1:], value), LOCALMAP_SECTION)
-        elif parts[0] in RUN_SECTIONS:
-            run = merge(run, _nest(parts, value))
-        else:
-            valid = ", ".join((*RUN_SECTIONS, LOCALMAP_SECTION))
-            raise ConfigError(f"override '{text}': unknown section '{parts[0]}' (valid: {valid})")
+    layers = load_layers(config_file, overrides, driver, extra_sections=(LOCALMAP_SECTION,))
+    run = run_config_from_dict(spec.config_cls, layers)
+    localmap = from_dict(LocalMapParams, layers[LOCALMAP_SECTION], LOCALMAP_SECTION)
     if speed is not None:
         run = merge(run, {"planner": {"speed": float(speed)}})
     if seed is not None:
@@ -309,9 +267,9 @@ class ExtractionProbe:
 
     def plan(self, obs: MapObservation) -> Action:
         """Extract the local map of ``obs.scan``, record it, return the driver's action."""
-        t0 = time.perf_counter_ns()
+        t0 = self.timers.start()
         local_map = extract(obs.scan, self.angles, self.params)
-        self.timers.add(TIMING_SECTION, time.perf_counter_ns() - t0)
+        self.timers.stop(TIMING_SECTION, t0)
         self.scans.append(np.array(obs.scan, dtype=float, copy=True))
         self.poses.append(np.array(obs.pose, dtype=float, copy=True))
         self.maps.append(local_map)
@@ -514,13 +472,13 @@ def run_map(
             ``MapStudy.note``) picks :func:`default_figure_step`.
         on_step: called with (lap, simulated time) after every planner step.
     """
-    from lmrace.core.experiment import planner_spec
+    from lmrace.core.planners.registry import planner_spec
 
     run = config.run
     track = circuit.track
     spec = planner_spec(config.driver)
     sim = Simulator(track, circuit.grid, run)
-    driver = build_planner(spec, run, track=track)
+    driver = build_planner(spec, run, track=track, grid=circuit.grid)
     angles = run.lidar.angles()
     map_timers = Timers()
     probe = ExtractionProbe(driver, angles, config.localmap, map_timers)
@@ -661,187 +619,9 @@ def extraction_timers(result: StudyResult) -> Timers:
     return timers
 
 
-# --------------------------------------------------------------------------- writing
-
-
-def _cell(value: object) -> str:
-    if isinstance(value, bool | np.bool_):
-        return str(int(value))
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return "" if not np.isfinite(v) else repr(round(v, CSV_DECIMALS))
-    return str(value)
-
-
-def csv_text(header: Sequence[str], rows: Sequence[dict[str, object]]) -> str:
-    """CSV text of ``rows`` (dicts) with the columns ``header``; NaN is blank."""
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(header)
-    for row in rows:
-        writer.writerow([_cell(row.get(h, "")) for h in header])
-    return buf.getvalue()
-
-
-def _md_num(value: object, digits: int = 2) -> str:
-    if isinstance(value, float | np.floating):
-        return "-" if not np.isfinite(value) else f"{float(value):.{digits}f}"
-    return str(value)
-
-
-def stats_markdown(rows: Sequence[dict[str, object]], config: StudyConfig) -> str:
-    """``localmap_stats.md``: Table I as the paper prints it, our accuracy, the paper's."""
-    lines = [
-        "# Local map lengths (Table I)",
-        "",
-        f"Driver `{config.driver}` on the true centre line at {config.speed:g} m/s, "
-        f"{config.laps} lap(s) per map, seed {config.seed}; one local map per planner step. "
-        f"A map shorter than {MIN_MAP_LENGTH:g} m counts as empty.",
-        "",
-        "| map | scans | empty | mean ± std (m) | min, max (m) | visible (m) | projected (m) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['map']} | {r['n_scans']} | {r['n_empty']} | "
-            f"{_md_num(r['mean_m'])} ± {_md_num(r['std_m'])} | "
-            f"{_md_num(r['min_m'])}, {_md_num(r['max_m'])} | "
-            f"{_md_num(r['visible_mean_m'])} | {_md_num(r['projected_mean_m'])} |"
-        )
-    lines += [
-        "",
-        "## Accuracy against the true track",
-        "",
-        "Distance of the local centre points (world frame, true pose) to the true centre "
-        f"line, and width error; mean and p{ERROR_PERCENTILE:g} over scans of the "
-        "per-scan means (m).",
-        "",
-        "| map | centre mean | centre p95 | visible mean | visible p95 | projected mean "
-        "| projected p95 | width (visible) | width (projected) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['map']} | {_md_num(r['centre_err_mean_m'], 3)} | "
-            f"{_md_num(r['centre_err_p95_m'], 3)} | "
-            f"{_md_num(r['centre_err_visible_mean_m'], 3)} | "
-            f"{_md_num(r['centre_err_visible_p95_m'], 3)} | "
-            f"{_md_num(r['centre_err_projected_mean_m'], 3)} | "
-            f"{_md_num(r['centre_err_projected_p95_m'], 3)} | "
-            f"{_md_num(r['width_err_mean_m'], 3)} | "
-            f"{_md_num(r['width_err_projected_mean_m'], 3)} |"
-        )
-    paper = [r for r in rows if str(r["map"]).casefold() in PAPER_TABLE_I]
-    if paper:
-        lines += [
-            "",
-            "## The paper's Table I",
-            "",
-            "| map | mean ± std (m) | min, max (m) |",
-            "|---|---:|---:|",
-        ]
-        for r in paper:
-            mean, std, lo, hi = PAPER_TABLE_I[str(r["map"]).casefold()]
-            lines.append(f"| {r['map']} | {mean:.2f} ± {std:.2f} | {lo:.2f}, {hi:.2f} |")
-    return "\n".join(lines) + "\n"
-
-
-def timing_text(rows: Sequence[dict[str, float | int | str]]) -> str:
-    """``timing.csv`` text in the format of ``lmrace profile``."""
-    lines = [",".join(TIMING_COLUMNS)]
-    for r in rows:
-        lines.append(
-            ",".join(
-                str(r[c]) if c in ("component", "calls") else f"{r[c]:.3f}" for c in TIMING_COLUMNS
-            )
-        )
-    return "\n".join(lines) + "\n"
-
-
-def config_document(result: StudyResult) -> dict[str, Any]:
-    """Contents of ``config.yaml``: version, configuration, per-map starts, laps, figure."""
-    doc: dict[str, Any] = {"lmrace_version": __version__, "maps": [m.name for m in result.maps]}
-    doc.update(result.config.to_dict())
-    doc["min_map_length_m"] = MIN_MAP_LENGTH
-    doc["per_map"] = {
-        m.name: {
-            "start_s": [float(s) for s in m.starts],
-            "figure_step": m.figure.step,
-            "laps": [
-                {
-                    "lap": log.lap,
-                    "status": log.status,
-                    "lap_time_s": round(log.lap_time, CSV_DECIMALS),
-                    "steps": log.steps,
-                }
-                for log in m.laps
-            ],
-        }
-        for m in result.maps
-    }
-    return doc
-
-
-def file_stem(name: str) -> str:
-    """``name`` for use in a file name: white space replaced by ``_``."""
-    return "_".join(name.split())
-
-
-def write_study(result: StudyResult, out_dir: Path, figures: bool = True) -> list[Path]:
-    """Write every output of the study under ``out_dir`` (module doc); return the paths.
-
-    Args:
-        result: the study.
-        out_dir: destination folder (created).
-        figures: also write the two PNG figures of every map.
-    """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    rows = [row for study in result.maps for row in study.step_rows()]
-    written.append(write_text_atomic(out_dir / "localmap_steps.csv", csv_text(STEP_COLUMNS, rows)))
-    table = stats_rows(result)
-    written.append(
-        write_text_atomic(out_dir / "localmap_stats.csv", csv_text(STATS_COLUMNS, table))
-    )
-    written.append(
-        write_text_atomic(out_dir / "localmap_stats.md", stats_markdown(table, result.config))
-    )
-    written.append(
-        write_text_atomic(out_dir / "timing.csv", timing_text(extraction_timers(result).summary()))
-    )
-    written.append(
-        write_text_atomic(
-            out_dir / "config.yaml",
-            yaml.safe_dump(config_document(result), sort_keys=False),
-        )
-    )
-    if figures:
-        from lmrace.core.report.localmap_figures import (
-            plot_extraction,
-            plot_length_vs_curvature,
-        )
-
-        for study in result.maps:
-            written.append(
-                plot_length_vs_curvature(
-                    study, out_dir / f"length_vs_curvature_{file_stem(study.name)}.png"
-                )
-            )
-            written.append(
-                plot_extraction(
-                    study,
-                    out_dir / f"extraction_{file_stem(study.name)}.png",
-                    result.config.localmap,
-                )
-            )
-    return written
-
-
 __all__ = [
     "DRIVER",
     "MIN_MAP_LENGTH",
-    "PAPER_TABLE_I",
     "STATS_COLUMNS",
     "STEP_COLUMNS",
     "ExtractionError",
@@ -853,11 +633,9 @@ __all__ = [
     "accuracy",
     "default_figure_step",
     "extraction_timers",
-    "file_stem",
     "resolve_study_config",
     "run_map",
     "run_study",
     "stats_row",
     "stats_rows",
-    "write_study",
 ]

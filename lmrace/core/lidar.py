@@ -45,7 +45,8 @@ from lmrace.core.grid import OccupancyGrid
 SPHERE_MIN_STEP_CELLS = 2.0
 """Sphere-tracing steps shorter than this many cells give way to exact cell stepping (-).
 
-Only speed depends on it (ranges are exact either way); 1.5-3 are equally fast on esp."""
+Only speed depends on it (ranges are exact either way); ``benchmarks/bench_lidar.py``
+times the choice."""
 DILATION_STRUCTURE = np.ones((3, 3), dtype=bool)
 """Dilating the occupancy by one cell in all 8 directions turns centre-to-centre distances
 into cell-to-cell (square-to-square) clearances."""

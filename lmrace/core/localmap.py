@@ -4,8 +4,7 @@
 and unit normals in the **vehicle frame** (x forward, y left, metres, origin at the
 scanner, which sits at the car's centre of gravity without offset). Every step is
 vectorised numpy; no Python loop runs over beams, points or candidates (only over the
-smoothing passes). Typical cost: ~0.5 ms per 1080-beam scan
-(``benchmarks/bench_localmap.py``).
+smoothing passes); ``benchmarks/bench_localmap.py`` measures its cost.
 
 Pipeline, with the lines of Algorithm 1 (``local_map_racing.tex``; every State, For,
 If, Else, EndIf and EndFor statement counts as a line) each step implements:

@@ -1,29 +1,40 @@
-"""The race loop: 100 Hz dynamics, planners at 25 Hz, collisions, laps and race logs.
+"""The race simulator: 100 Hz dynamics, planners at 25 Hz, collisions, laps and lap logs.
 
-One planner step (``substeps * dt`` = 0.04 s by default) is:
+The environment API (in the spirit of Gymnasium)::
 
-1. the planner receives the observation taken at the end of the previous step
-   (a :class:`ScanObservation`, or a :class:`MapObservation` for planners that declare
-   ``needs_map``) and returns an :class:`Action`;
-2. ``substeps`` dynamics steps of ``dt`` hold that action; after **every** dynamics step
-   the body rectangle is checked against the grid (a crash ends the lap at that time)
-   and the start line is tested for the finishing crossing;
-3. progress along the centre line is updated and a new scan is taken.
+    obs = sim.reset(start_s, rng)          # car at rest on the centre line at start_s
+    while True:
+        step = sim.step(action)            # one planner period
+        if step.status != "running":
+            break
+        obs = step.obs
 
-Lap accounting improves on the paper's simulator: a lap is
-complete when the car crosses the line through its own start pose, perpendicular to the
-track, after covering at least ``min_lap_fraction`` of the lap; the finish time is
-interpolated linearly inside the dynamics step of the crossing (no early 0.995 cut-off, no
-0.04 s quantisation). A lap still running after ``time_limit`` ends as ``timeout``.
+One :meth:`Simulator.step` (``substeps * dt`` = 0.04 s by default):
+
+1. ``substeps`` dynamics steps of ``dt`` hold the action; after **every** dynamics step the
+   body is checked against the grid (a crash ends the lap at that time) and the start line
+   is tested for the finishing crossing;
+2. progress along the centre line is updated;
+3. unless the lap has ended, a new scan is taken: the next :class:`ScanObservation`.
+
+Lap accounting improves on the paper's simulator: a lap is complete when the car crosses
+the line through its own start pose, perpendicular to the track, after covering at least
+``min_lap_fraction`` of the lap; the finish time is interpolated linearly inside the dynamics
+step of the crossing (no early 0.995 cut-off, no 0.04 s quantisation). A lap still running
+after ``time_limit`` ends as ``timeout``.
+
+:meth:`Simulator.run_lap` drives one planner over one lap with that API and returns a
+:class:`LapLog`. A planner that declares ``needs_map`` receives a :class:`MapObservation`
+(the observation plus the true pose); the others the bare :class:`ScanObservation`.
 
 Randomness: the run seed feeds one :class:`numpy.random.SeedSequence`; its first child
 draws the start positions (so every planner sees the same starts), its second spawns one
-scan-noise stream per lap. Same seed, same machine: the same numbers, bit for bit.
+scan-noise stream per lap, its third is the planner's own stream. Same seed, same machine:
+the same numbers, bit for bit.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -37,15 +48,64 @@ from lmrace.core.lidar import ScanSimulator
 from lmrace.core.planners.base import Action, MapObservation, Planner, ScanObservation
 from lmrace.core.timing import NULL_TIMERS, Timers
 from lmrace.core.track import ProgressTracker, Track
-from lmrace.core.vehicle import Vehicle
+from lmrace.core.vehicle import S_BETA, S_DELTA, S_V, S_X, S_Y, S_YAW, S_YAW_RATE, Vehicle
 
 LapStatus = Literal["complete", "crash", "timeout"]
+StepStatus = Literal["running", "complete", "crash", "timeout"]
 
-TRACE_COLUMNS = ("t", "x", "y", "yaw", "v", "delta", "steer_cmd", "speed_cmd", "s")
-"""Columns of a lap trace: one row per planner step, the state when the command was chosen."""
+TRACE_COLUMNS = (
+    "t", "x", "y", "yaw", "v", "delta", "steer_cmd", "speed_cmd", "s", "yaw_rate", "beta",
+)  # fmt: skip
+"""Columns of a lap trace: one row per planner step, the state when the command was chosen
+(time s, position m, yaw rad, speed m/s, steering rad, commands, centre-line arc length m,
+yaw rate rad/s, slip angle rad)."""
+T_T, T_X, T_Y, T_YAW, T_V, T_DELTA, T_STEER_CMD, T_SPEED_CMD, T_S, T_YAW_RATE, T_BETA = range(
+    len(TRACE_COLUMNS)
+)
+"""Indices of the trace columns."""
 
 START_LINE_MARGIN = 1.0
 """The start line reaches this far beyond the widest track half-width (m)."""
+
+
+@dataclass(frozen=True, slots=True)
+class StepInfo:
+    """What the simulator knows after a step and a planner must not (privileged).
+
+    Attributes:
+        t: simulated time since the reset (s).
+        state: (7,) copy of the vehicle state (:data:`lmrace.core.vehicle.STATE_FIELDS`).
+        s: arc length of the car's projection on the centre line (m).
+        covered: centre-line distance covered since the start, signed (m).
+        lap_time: the finish time for a complete lap, the end time otherwise (s); NaN while
+            running.
+    """
+
+    t: float
+    state: np.ndarray
+    s: float
+    covered: float
+    lap_time: float = float("nan")
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(3,) x, y, yaw of the car."""
+        return self.state[[S_X, S_Y, S_YAW]]
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """The result of :meth:`Simulator.step`.
+
+    Attributes:
+        obs: the new observation; ``None`` once the lap has ended (no scan is taken).
+        status: ``running``, or how the lap ended (``complete``, ``crash``, ``timeout``).
+        info: the privileged state (:class:`StepInfo`).
+    """
+
+    obs: ScanObservation | None
+    status: StepStatus
+    info: StepInfo
 
 
 @dataclass
@@ -60,6 +120,10 @@ class LapLog:
         progress: centre-line distance covered (m); the track length for a complete lap.
         trace: (steps, len(TRACE_COLUMNS)) array of :data:`TRACE_COLUMNS`.
         stats: the planner's per-lap counters (``Planner.stats()``).
+        timings: per component, the planner's compute time of every step of this lap (us):
+            ``planner_total`` and the planner's own sections ("perception", "planning").
+        snapshots: the planner's ``snapshot()`` after every step, when asked for (figures
+            of the plans it really made), else empty.
     """
 
     lap: int
@@ -69,6 +133,8 @@ class LapLog:
     progress: float
     trace: np.ndarray
     stats: dict[str, int] = field(default_factory=dict)
+    timings: dict[str, np.ndarray] = field(default_factory=dict)
+    snapshots: list[object] = field(default_factory=list)
 
     @property
     def steps(self) -> int:
@@ -78,12 +144,12 @@ class LapLog:
     @property
     def mean_speed(self) -> float:
         """Mean speed over the lap's planner steps (m/s)."""
-        return float(self.trace[:, 4].mean()) if self.steps else 0.0
+        return float(self.trace[:, T_V].mean()) if self.steps else 0.0
 
     @property
     def max_speed(self) -> float:
         """Highest speed at a planner step (m/s)."""
-        return float(self.trace[:, 4].max()) if self.steps else 0.0
+        return float(self.trace[:, T_V].max()) if self.steps else 0.0
 
 
 def start_positions(seed: int, laps: int, length: float) -> np.ndarray:
@@ -105,13 +171,14 @@ def noise_generators(seed: int, laps: int) -> list[np.random.Generator]:
 
 
 class Simulator:
-    """Runs laps of one planner on one track.
+    """One car on one track: :meth:`reset`, :meth:`step`, and :meth:`run_lap` on top.
 
     Args:
         track: the centre line (progress, start poses, lap line).
         grid: the occupancy grid (scans, collisions).
         config: the resolved run configuration.
-        timers: per-component timers; :data:`NULL_TIMERS` (default) records nothing.
+        timers: the simulator's own component timers ("dynamics", "collision", "progress",
+            "scan", "sim_step"); :data:`NULL_TIMERS` (default) records nothing.
     """
 
     def __init__(
@@ -134,7 +201,139 @@ class Simulator:
         self.tracker = ProgressTracker(track)
         self.max_steps = int(np.ceil(sim.time_limit / (sim.dt * sim.substeps) - 1e-9))
         self.line_half_length = float(track.widths.max()) + START_LINE_MARGIN
+        self._min_cover = sim.min_lap_fraction * track.length
+        self._rng: np.random.Generator | None = None
+        self._running = False
 
+    # ------------------------------------------------------------------ environment API
+    def reset(self, start_s: float, rng: np.random.Generator | None = None) -> ScanObservation:
+        """Place the car at rest on the centre line at arc length ``start_s`` (m).
+
+        Args:
+            start_s: arc length of the start pose; the lap line runs through it.
+            rng: the lap's scan-noise generator; ``None`` gives noise-free scans.
+
+        Returns:
+            The first observation.
+        """
+        pose = self.track.pose_at(start_s)
+        self._line_origin = pose[:2].copy()
+        self._line_dir = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        self.vehicle.reset(pose)
+        self.tracker.reset(start_s)
+        self._rng = rng
+        self._n_dyn = 0  # dynamics steps taken; t = n_dyn * dt without accumulated rounding
+        self._k = 0  # planner steps taken
+        self._covered = 0.0
+        self._s = float(start_s)
+        self._running = True
+        self._scan = self.scanner.scan(pose, rng)
+        return self._observation(Action(0.0, 0.0))
+
+    def step(self, action: Action) -> Step:
+        """Hold ``action`` for one planner period (module docstring); return the :class:`Step`."""
+        if not self._running:
+            raise RuntimeError("step() after the lap ended: call reset() first")
+        timers = self.timers
+        t_step = timers.start()
+        sim = self.config.simulator
+        dt = sim.dt
+        steer, speed = float(action.steer), float(action.speed)
+        vehicle = self.vehicle
+        state = vehicle.state
+        self._k += 1
+        status: StepStatus = "running"
+        lap_time = float("nan")
+        along = self._along(state[S_X], state[S_Y])
+        for _ in range(sim.substeps):
+            prev_along = along
+            t0 = timers.start()
+            vehicle.step(steer, speed)
+            timers.stop("dynamics", t0)
+            t0 = timers.start()
+            crashed = self.collision.check(vehicle.pose)
+            timers.stop("collision", t0)
+            self._n_dyn += 1
+            t = self._n_dyn * dt
+            if crashed:
+                status, lap_time = "crash", t
+                break
+            x, y = state[S_X], state[S_Y]
+            along = self._along(x, y)
+            if prev_along < 0.0 <= along and self._covered >= self._min_cover:
+                lateral = -(x - self._line_origin[0]) * self._line_dir[1] + (
+                    y - self._line_origin[1]
+                ) * self._line_dir[0]
+                if abs(lateral) <= self.line_half_length:
+                    frac = -prev_along / (along - prev_along)
+                    status, lap_time = "complete", t - dt + frac * dt
+                    break
+        t = self._n_dyn * dt
+        if status != "crash":  # a crashed state may be non-finite: no progress update
+            t0 = timers.start()
+            s_now = self.tracker.update(state[:2])
+            length = self.track.length
+            delta_s = (s_now - self._s + length / 2) % length
+            self._covered += delta_s - length / 2
+            self._s = s_now
+            timers.stop("progress", t0)
+        if status == "running" and self._k >= self.max_steps:
+            status, lap_time = "timeout", t
+        obs = None
+        if status == "running":
+            t0 = timers.start()
+            self._scan = self.scanner.scan(vehicle.pose, self._rng)
+            timers.stop("scan", t0)
+            obs = self._observation(action)
+        else:
+            self._running = False
+        timers.stop("sim_step", t_step)
+        return Step(obs, status, StepInfo(t, state.copy(), self._s, self._covered, lap_time))
+
+    @property
+    def t(self) -> float:
+        """Simulated time since the reset (s)."""
+        return self._n_dyn * self.config.simulator.dt
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(3,) true pose of the car: x, y (m), yaw (rad)."""
+        return self.vehicle.pose
+
+    @property
+    def state(self) -> np.ndarray:
+        """(7,) live read-only view of the vehicle state."""
+        return self.vehicle.state
+
+    @property
+    def s(self) -> float:
+        """Arc length of the car's projection on the centre line at the last step (m)."""
+        return self._s
+
+    @property
+    def covered(self) -> float:
+        """Centre-line distance covered since the reset, signed (m)."""
+        return self._covered
+
+    def _along(self, x: float, y: float) -> float:
+        """Signed distance of (x, y) past the start line along the start heading (m)."""
+        return (x - self._line_origin[0]) * self._line_dir[0] + (
+            y - self._line_origin[1]
+        ) * self._line_dir[1]
+
+    def _observation(self, last: Action) -> ScanObservation:
+        state = self.vehicle.state
+        scan = self._scan
+        scan.flags.writeable = False
+        return ScanObservation(
+            scan=scan,
+            speed=float(state[S_V]),
+            yaw_rate=float(state[S_YAW_RATE]),
+            steer_cmd=float(last.steer),
+            speed_cmd=float(last.speed),
+        )
+
+    # ------------------------------------------------------------------ one lap
     def run_lap(
         self,
         planner: Planner,
@@ -142,126 +341,70 @@ class Simulator:
         lap: int = 0,
         rng: np.random.Generator | None = None,
         on_step: Callable[[float], None] | None = None,
+        timers: Timers = NULL_TIMERS,
+        snapshots: bool = False,
     ) -> LapLog:
-        """Drive one lap from the centre-line pose at ``start_s``.
+        """Drive one lap of ``planner`` from the centre-line pose at ``start_s``.
 
         Args:
-            planner: the planner; map-based planners get the pose in their observation.
+            planner: the planner; one that declares ``needs_map`` gets the pose too.
             start_s: arc length of the start pose (m).
             lap: lap index (only recorded).
             rng: scan-noise generator; ``None`` gives noise-free scans.
             on_step: called with the simulated time after every planner step (progress bars).
+            timers: where the planner's step time goes ("planner_total"); pass the timers
+                the planner was built with so that :attr:`LapLog.timings` holds its sections.
+            snapshots: record ``planner.snapshot()`` after every step (planners that have
+                one: an immutable record of the plan just made).
         """
-        sim = self.config.simulator
-        dt, substeps = sim.dt, sim.substeps
-        timing = self.timers.enabled
-        timers = self.timers
-        start_pose = self.track.pose_at(start_s)
-        line_origin = start_pose[:2].copy()
-        line_dir = np.array([np.cos(start_pose[2]), np.sin(start_pose[2])])
-        vehicle = self.vehicle
-        vehicle.reset(start_pose)
+        needs_map = bool(getattr(type(planner), "needs_map", False))
+        mark = timers.mark() if timers.enabled else {}
+        obs = self.reset(start_s, rng)
         planner.reset()
-        tracker = self.tracker
-        tracker.reset(start_s)
-        needs_map = bool(getattr(planner, "needs_map", False))
-
         trace = np.empty((self.max_steps, len(TRACE_COLUMNS)))
-        n_dyn = 0  # dynamics steps taken; t = n_dyn * dt, without accumulated rounding
-        t = 0.0
-        covered = 0.0
-        s_prev = float(start_s)
-        min_cover = sim.min_lap_fraction * self.track.length
-        status: LapStatus = "timeout"
-        lap_time = sim.time_limit
-        scan = self.scanner.scan(start_pose, rng)
+        snapshot = getattr(planner, "snapshot", None) if snapshots else None
+        kept: list[object] = []
         k = 0
         while True:
-            state = vehicle.state
-            if needs_map:
-                obs = MapObservation(scan=scan, speed=float(state[3]), pose=vehicle.pose)
-            else:
-                obs = ScanObservation(scan=scan, speed=float(state[3]))
-            if timing:
-                t0 = time.perf_counter_ns()
-                action: Action = planner.plan(obs)
-                timers.add("planner_total", time.perf_counter_ns() - t0)
-                t_step = time.perf_counter_ns()
-            else:
-                action = planner.plan(obs)
-            steer, speed = float(action.steer), float(action.speed)
-            trace[k, :8] = (t, state[0], state[1], state[4], state[3], state[2], steer, speed)
-            trace[k, 8] = s_prev
+            state = self.vehicle.state
+            seen = self._with_pose(obs) if needs_map else obs
+            t0 = timers.start()
+            action = planner.plan(seen)
+            timers.stop("planner_total", t0)
+            if snapshot is not None:
+                kept.append(snapshot())
+            trace[k] = (
+                self.t, state[S_X], state[S_Y], state[S_YAW], state[S_V], state[S_DELTA],
+                float(action.steer), float(action.speed), self._s,
+                state[S_YAW_RATE], state[S_BETA],
+            )  # fmt: skip
             k += 1
-
-            finished = crashed = False
-            along = (state[0] - line_origin[0]) * line_dir[0] + (
-                state[1] - line_origin[1]
-            ) * line_dir[1]
-            for _ in range(substeps):
-                prev_along = along
-                if timing:
-                    t0 = time.perf_counter_ns()
-                    vehicle.step(steer, speed)
-                    t1 = time.perf_counter_ns()
-                    crashed = self.collision.check(vehicle.pose)
-                    timers.add("dynamics", t1 - t0)
-                    timers.add("collision", time.perf_counter_ns() - t1)
-                else:
-                    vehicle.step(steer, speed)
-                    crashed = self.collision.check(vehicle.pose)
-                n_dyn += 1
-                t = n_dyn * dt
-                if crashed:
-                    status, lap_time = "crash", t
-                    break
-                x, y = vehicle.state[0], vehicle.state[1]
-                along = (x - line_origin[0]) * line_dir[0] + (y - line_origin[1]) * line_dir[1]
-                if prev_along < 0.0 <= along and covered >= min_cover:
-                    lateral = (
-                        -(x - line_origin[0]) * line_dir[1] + (y - line_origin[1]) * line_dir[0]
-                    )
-                    if abs(lateral) <= self.line_half_length:
-                        frac = -prev_along / (along - prev_along)
-                        status, lap_time = "complete", t - dt + frac * dt
-                        finished = True
-                        break
-
-            if crashed:  # the state may be non-finite (a diverged car): no progress update
-                if on_step is not None:
-                    on_step(t)
-                break
-            if timing:
-                t0 = time.perf_counter_ns()
-            s_now = tracker.update(vehicle.state[:2])
-            delta_s = (s_now - s_prev + self.track.length / 2) % self.track.length
-            covered += delta_s - self.track.length / 2
-            s_prev = s_now
-            if timing:
-                timers.add("progress", time.perf_counter_ns() - t0)
+            step = self.step(action)
             if on_step is not None:
-                on_step(t)
-            if finished:
+                on_step(step.info.t)
+            if step.status != "running":
                 break
-            if k >= self.max_steps:
-                status, lap_time = "timeout", t
-                break
-            if timing:
-                t0 = time.perf_counter_ns()
-                scan = self.scanner.scan(vehicle.pose, rng)
-                t1 = time.perf_counter_ns()
-                timers.add("scan", t1 - t0)
-                timers.add("sim_step", t1 - t_step)
-            else:
-                scan = self.scanner.scan(vehicle.pose, rng)
-
-        progress = self.track.length if status == "complete" else max(covered, 0.0)
+            obs = step.obs
+        status: LapStatus = step.status  # type: ignore[assignment]
+        progress = self.track.length if status == "complete" else max(self._covered, 0.0)
         return LapLog(
             lap=lap,
             start_s=float(start_s),
             status=status,
-            lap_time=float(lap_time),
+            lap_time=float(step.info.lap_time),
             progress=float(progress),
             trace=trace[:k].copy(),
             stats=dict(planner.stats()),
+            timings=timers.since(mark) if timers.enabled else {},
+            snapshots=kept,
+        )
+
+    def _with_pose(self, obs: ScanObservation) -> MapObservation:
+        return MapObservation(
+            scan=obs.scan,
+            speed=obs.speed,
+            yaw_rate=obs.yaw_rate,
+            steer_cmd=obs.steer_cmd,
+            speed_cmd=obs.speed_cmd,
+            pose=self.vehicle.pose,
         )

@@ -42,17 +42,21 @@ The passes are sequential; they are compiled with numba (``cache=True``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit
 
-__all__ = ["SpeedParams", "SpeedProfile", "lateral_limit", "speed_profile"]
+__all__ = ["SpeedLimits", "SpeedParams", "SpeedProfile", "lateral_limit", "speed_profile"]
 
 
 @dataclass(frozen=True)
-class SpeedParams:
-    """Friction, motor and speed limits of the speed profile (author's values by default)."""
+class SpeedLimits:
+    """The friction and acceleration a speed profile assumes (the author's values by default).
+
+    Planner configurations inherit these fields (``planner.mu``, ``planner.ax_max``, ...);
+    :meth:`speed_params` turns them into the profile's :class:`SpeedParams`.
+    """
 
     mu: float = 0.6
     """Tyre-road friction coefficient the profile assumes (-)."""
@@ -64,6 +68,22 @@ class SpeedParams:
     """Motor acceleration limit, not scaled by μ (m/s²)."""
     v_max: float = 8.0
     """Speed cap (m/s)."""
+
+    def speed_params(self, **extra: float) -> SpeedParams:
+        """These limits as :class:`SpeedParams` (``extra``: exponent, drag_coeff, mass)."""
+        names = [f.name for f in fields(SpeedLimits)]
+        return SpeedParams(**{name: getattr(self, name) for name in names}, **extra)
+
+    def check_limits(self) -> list[str]:
+        """Problems with these limits (for a planner's ``__post_init__``)."""
+        names = [f.name for f in fields(SpeedLimits)]
+        return [f"{name} must be > 0" for name in names if not getattr(self, name) > 0]
+
+
+@dataclass(frozen=True)
+class SpeedParams(SpeedLimits):
+    """Friction, motor and speed limits of the speed profile (author's values by default)."""
+
     exponent: float = 1.0
     """Combined-slip exponent p: 1 = diamond (TPH default), 2 = friction ellipse (-)."""
     drag_coeff: float = 0.0

@@ -4,8 +4,8 @@ The two stages of the paper's two-stage planner (Heilmeier et al. 2020):
 
 * :mod:`lmrace.core.mincurv` — the minimum-curvature QP over lateral offsets (cubic-spline
   curvature linearisation, corridor and curvature bounds, closed tracks and open segments,
-  a cvxpy reference formulation, direct Clarabel for whole tracks and a cached-OSQP fast
-  path for repeated small solves), and the typed errors.
+  direct Clarabel for whole tracks and a cached-OSQP fast path for repeated small solves;
+  a cvxpy reference formulation for the tests), and the typed errors.
 * :mod:`lmrace.core.speed` — the forward-backward speed profile.
 
 This module re-exports both and adds the offline **raceline pipeline** of the global
@@ -13,15 +13,18 @@ planner (:func:`compute_raceline`), in the project's terms:
 
 1. **Reference.** The track's centre line, resampled at ``spacing`` (0.2 m) along its
    arc-length spline (:meth:`Track.resample`); left normals from that spline.
-2. **Smoothing** (``smoothing="mincurv"``). The raw centre lines have kinks. Measured
-   without smoothing: on aut the raceline QP's linearisation error reaches 17 rad/m (gbr
-   8.9) on the nominal corridor, and with the file widths two nodes' corridor segments
-   cross (:class:`CrossedNormalsError`). One minimum-curvature pass inside a narrow band of
+2. **Smoothing** (``smoothing="mincurv"``). The raw centre lines have kinks. A spline
+   through a kink has a curvature spike there, and the QP's linearisation (frozen first
+   derivatives, accurate for small changes of shape only) is poor where the raceline has
+   to straighten such spikes out: without smoothing its linearisation error is large, and
+   with the file widths the corridor segments of neighbouring nodes at a kink can cross
+   (:class:`CrossedNormalsError`). One minimum-curvature pass inside a narrow band of
    ±``smoothing_band`` (0.2 m, no curvature bound) around the raw line removes the kinks
-   while keeping the raw line's shape — the author's first smoothing pass;
-   the errors drop to 0.95 (aut), 0.40 (esp), 0.58 (gbr) rad/m. The widths move with the
-   line (w_r + α, w_l − α, α along the left normals), and the smoothed line is resampled
-   at ``spacing`` again, with fresh spline normals.
+   while keeping the raw line's shape — the author's first smoothing pass.
+   ``benchmarks/bench_trajopt.py`` prints the raceline QP's linearisation error with and
+   without it on aut/esp/gbr. The widths move with the line (w_r + α, w_l − α, α along the
+   left normals), and the smoothed line is resampled at ``spacing`` again, with fresh
+   spline normals.
 3. **Corridor.** ``half_width`` (default 1.0 m, the author's *nominal* corridor around the
    raw line; the files say 0.90–0.95 m) or, with ``half_width=None``, the file widths;
    shrunk by ``vehicle_width``/2 (1.1/2 m, the author's safety exclusion; the car itself is
@@ -59,7 +62,6 @@ from lmrace.core.mincurv import (
     corridor_bounds,
     linearise,
     min_curvature,
-    solve_cvxpy,
     spline_curvature,
     spline_derivatives,
 )
@@ -87,7 +89,6 @@ __all__ = [
     "linearise",
     "min_curvature",
     "numerical_heading_curvature",
-    "solve_cvxpy",
     "speed_profile",
     "spline_curvature",
     "spline_derivatives",
@@ -117,7 +118,8 @@ class RacelineParams:
     """Curvature fed to the speed profile: the author's numerical method (chord windows
     ``psi_window`` / ``kappa_window``, ~4 m of smoothing, what pure pursuit with its
     lookahead can follow) or the raceline spline's exact curvature (its apex peaks are
-    higher: planned laps on aut/esp/gbr are ~1.7/2.2/2.9 s slower at μ 0.6)."""
+    higher, so the planned laps are slower; ``benchmarks/bench_trajopt.py`` prints the
+    lap times of both)."""
     psi_window: float = 1.0
     """Numerical method: heading from the chord between the points this far before and
     after (m)."""

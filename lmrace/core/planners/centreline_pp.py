@@ -16,9 +16,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from lmrace.core.config import PlannerConfig, RunConfig
-from lmrace.core.control import pure_pursuit_steer
-from lmrace.core.planners.base import Action, MapObservation, PlannerSpec, register
+from lmrace.core.config import PlannerConfig
+from lmrace.core.control import clip_steer, pure_pursuit_steer
+from lmrace.core.planners.base import Action, MapObservation, PlannerContext, PlannerSpec
 from lmrace.core.timing import Timers
 from lmrace.core.track import ProgressTracker, Track
 
@@ -68,25 +68,21 @@ class CentrelinePP:
             cfg = self.config
             lookahead = cfg.lookahead_const + cfg.lookahead_speed * max(obs.speed, 0.0)
             point = self.track.at(s_car + lookahead)
-            steer = pure_pursuit_steer(obs.pose, point, cfg.wheelbase)
-            steer = min(max(steer, -cfg.max_steer), cfg.max_steer)
+            steer = clip_steer(pure_pursuit_steer(obs.pose, point, cfg.wheelbase), cfg.max_steer)
         return Action(steer=steer, speed=cfg.speed)
 
     def stats(self) -> dict[str, int]:
         return {}
 
 
-def _factory(config: RunConfig, timers: Timers, track: Track) -> CentrelinePP:
-    return CentrelinePP(config.planner, track, timers)  # type: ignore[arg-type]
+def _factory(ctx: PlannerContext) -> CentrelinePP:
+    return CentrelinePP(ctx.config.planner, ctx.track, ctx.timers)  # type: ignore[arg-type]
 
 
-SPEC = register(
-    PlannerSpec(
-        name="centreline-pp",
-        config_cls=CentrelinePPConfig,
-        yaml_file="centreline-pp.yaml",
-        factory=_factory,
-        needs_map=True,
-        summary="Pure pursuit on the true centre line at constant speed (reference driver)",
-    )
+SPEC = PlannerSpec(
+    name="centreline-pp",
+    planner_cls=CentrelinePP,
+    config_cls=CentrelinePPConfig,
+    factory=_factory,
+    summary="Pure pursuit on the true centre line at constant speed (reference driver)",
 )

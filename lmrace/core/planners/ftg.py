@@ -80,23 +80,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
-from lmrace.core.config import PlannerConfig, RunConfig
-from lmrace.core.planners.base import Action, PlannerSpec, ScanObservation, register
-
-if TYPE_CHECKING:
-    from lmrace.core.timing import Timers
+from lmrace.core.config import PlannerConfig
+from lmrace.core.control import steer_speed_cap
+from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
+from lmrace.core.timing import NULL_TIMERS, Timers
 
 GapRule = Literal["area", "widest", "deepest", "leftmost"]
 
 
 @dataclass(frozen=True)
 class FTGConfig(PlannerConfig):
-    """Parameters of Follow-The-Gap. Defaults (``configs/planners/ftg.yaml``) reproduce the
-    author's ``FollowTheGap.yaml`` behaviour, with his bugs fixed (see the module docstring).
+    """Parameters of Follow-The-Gap. Defaults reproduce the author's ``FollowTheGap.yaml``
+    behaviour, with his bugs fixed (see the module docstring); ``configs/author.yaml``
+    restores his rules.
     """
 
     view_half_angle: float = 1.762
@@ -170,18 +170,16 @@ class FollowTheGap:
 
     needs_map: ClassVar[bool] = False
 
-    def __init__(self, cfg: FTGConfig, angles: np.ndarray, timers: Timers | None = None):
+    def __init__(self, cfg: FTGConfig, angles: np.ndarray, timers: Timers = NULL_TIMERS):
         """Precompute everything that depends only on the configuration.
 
         Args:
             cfg: the planner parameters.
             angles: (num_beams,) true beam angles, rad, beam 0 rightmost.
-            timers: optional timers; ``plan`` is timed under "planning".
+            timers: ``plan`` is timed under "planning".
         """
-        from lmrace.core.timing import NULL_TIMERS
-
         self.cfg = cfg
-        self._timers = timers or NULL_TIMERS
+        self._timers = timers
         angles = np.asarray(angles, dtype=float)
         if angles.ndim != 1 or angles.size < 2:
             raise ValueError("need at least two beam angles")
@@ -350,8 +348,7 @@ class FollowTheGap:
         cfg = self.cfg
         a = abs(steer)
         if cfg.lateral_accel > 0.0:
-            tan = math.tan(a)
-            v = cfg.fast_speed if tan <= 0.0 else math.sqrt(cfg.lateral_accel * cfg.wheelbase / tan)
+            v = steer_speed_cap(a, cfg.lateral_accel, cfg.wheelbase)
             v = min(max(v, cfg.corner_speed), cfg.fast_speed)
         elif a > cfg.corner_steer_angle:
             v = cfg.corner_speed
@@ -362,21 +359,15 @@ class FollowTheGap:
         return float(v)
 
 
-def make_ftg(config: RunConfig, timers: Timers | None = None) -> FollowTheGap:
-    """Registry factory: build the planner from the run configuration's lidar and planner."""
-    cfg = config.planner
-    if not isinstance(cfg, FTGConfig):
-        raise TypeError(f"ftg needs an FTGConfig, got {type(cfg).__name__}")
-    return FollowTheGap(cfg, config.lidar.angles(), timers)
+def _factory(ctx: PlannerContext) -> FollowTheGap:
+    """Build from the run configuration's lidar (beam angles) and planner sections."""
+    return FollowTheGap(ctx.config.planner, ctx.beam_angles, ctx.timers)  # type: ignore[arg-type]
 
 
-SPEC = register(
-    PlannerSpec(
-        name="ftg",
-        config_cls=FTGConfig,
-        yaml_file="ftg.yaml",
-        factory=make_ftg,
-        needs_map=False,
-        summary="Follow-The-Gap (mapless, reactive)",
-    )
+SPEC = PlannerSpec(
+    name="ftg",
+    planner_cls=FollowTheGap,
+    config_cls=FTGConfig,
+    factory=_factory,
+    summary="Follow-The-Gap (mapless, reactive)",
 )

@@ -8,8 +8,8 @@
    a_x = a_y = 8.5 m/s² scaled by μ, motor 8.5 m/s², v_max 8 m/s; the project's consistent
    QP cost and a periodic speed profile. It is cached on disk as ``.npz``, keyed by a
    SHA-256 of the track's points and widths, every raceline parameter and
-   :data:`RACELINE_VERSION`, in the folder the caller passes (default
-   ``platformdirs.user_cache_dir("lmrace")/racelines``).
+   :data:`RACELINE_VERSION`, in ``planner.cache_dir`` (default: the user cache folder's
+   ``racelines``).
 2. **Joining.** Every lap starts at rest on the centre line, up to 0.45 m beside the
    raceline. After a reset the car first tracks an open path from its position that
    blends into the raceline over ``join_distance`` (offset × ½(1 + cos(π d/D)) along the
@@ -20,7 +20,8 @@
    clipped to ±0.4 rad, speed = the profile at the nearest raceline point or, where the
    profile rises, where the car will be ``speed_preview`` seconds later (a feed-forward
    for the lag of the car's speed loop: 1/k_p = v_max / (10 a_max) = 0.21 s in the
-   simulator); optionally capped by the author's √(f g L / tan|δ|).
+   simulator); optionally capped by the steering speed cap √(a L / tan|δ|) (the author's
+   a = 1.2 g, :func:`lmrace.core.control.steer_speed_cap`).
 
 If the raceline QP fails on a track (a :class:`~lmrace.core.trajopt.TrajoptError`), the
 planner falls back to the centre line (resampled) with its own speed profile and reports
@@ -37,16 +38,17 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
-from lmrace.core.config import PlannerConfig, RunConfig
+from lmrace.core.config import PlannerConfig
 from lmrace.core.control import PurePursuit, PurePursuitParams
-from lmrace.core.planners.base import Action, MapObservation, PlannerSpec, register
+from lmrace.core.paths import user_cache_dir
+from lmrace.core.planners.base import Action, MapObservation, PlannerContext, PlannerSpec
+from lmrace.core.speed import SpeedLimits
 from lmrace.core.timing import NULL_TIMERS, Timers
 from lmrace.core.track import Track
 from lmrace.core.trajopt import (
     MinCurvParams,
     Raceline,
     RacelineParams,
-    SpeedParams,
     TrajoptError,
     compute_raceline,
     numerical_heading_curvature,
@@ -57,23 +59,14 @@ RACELINE_VERSION = 1
 """Bumped whenever the raceline pipeline changes its output: old cache files are ignored."""
 CACHE_SUBDIR = "racelines"
 """Folder of the raceline cache inside the user cache folder."""
-APP_NAME = "lmrace"
 
 
 @dataclass(frozen=True)
-class GlobalTwoStageConfig(PlannerConfig):
+class GlobalTwoStageConfig(SpeedLimits, PlannerConfig):
     """Parameters of ``global-two-stage`` (the paper author's global values by default)."""
 
     mu: float = 0.7
     """Friction coefficient the raceline's speed profile assumes (paper: 0.7) (-)."""
-    ax_max: float = 8.5
-    """Longitudinal tyre limit at μ = 1 (m/s²)."""
-    ay_max: float = 8.5
-    """Lateral tyre limit at μ = 1 (m/s²)."""
-    a_machine: float = 8.5
-    """Motor acceleration limit (m/s²)."""
-    v_max: float = 8.0
-    """Speed cap of the profile (m/s)."""
     dyn_model_exp: float = 1.0
     """Combined-slip exponent: 1 diamond (author), 2 friction ellipse (-)."""
     vehicle_width: float = 1.1
@@ -104,8 +97,9 @@ class GlobalTwoStageConfig(PlannerConfig):
     """Wheelbase of the pure-pursuit geometry (m)."""
     max_steer: float = 0.4
     """Steering command clip (rad)."""
-    friction_factor: float | None = None
-    """f of the author's speed cap √(f g L / tan|δ|) (ART 1.2); None: off (-)."""
+    steer_cap_accel: float | None = None
+    """Lateral acceleration a of the steering speed cap √(a L / tan|δ|), applied for
+    |δ| ≥ 0.03 rad (m/s²; the author's ART value is 1.2 g = 11.772); None: off."""
     offset_gain: float = 0.0
     """Lookahead at least this times the distance to the raceline (0: the plain law) (-)."""
     join_distance: float = 4.0
@@ -130,8 +124,11 @@ class GlobalTwoStageConfig(PlannerConfig):
             object.__setattr__(self, "localisation", "true")
         if self.localisation == "pf" or self.localisation is False:
             raise ValueError("localisation: only 'true' is available (no particle filter yet)")
-        if self.mu <= 0 or self.v_max <= 0 or self.lookahead_const <= 0 or self.wheelbase <= 0:
-            raise ValueError("mu, v_max, lookahead_const and wheelbase must be > 0")
+        problems = self.check_limits()
+        if self.lookahead_const <= 0 or self.wheelbase <= 0:
+            problems.append("lookahead_const and wheelbase must be > 0")
+        if problems:
+            raise ValueError("; ".join(problems))
 
     def raceline_params(self) -> RacelineParams:
         """The raceline pipeline parameters these settings select."""
@@ -145,14 +142,7 @@ class GlobalTwoStageConfig(PlannerConfig):
             mincurv=MinCurvParams(cost_form=self.cost_form, iterations=self.iterations),
             curvature=self.curvature,
             profile=self.profile,
-            speed=SpeedParams(
-                mu=self.mu,
-                ax_max=self.ax_max,
-                ay_max=self.ay_max,
-                a_machine=self.a_machine,
-                v_max=self.v_max,
-                exponent=self.dyn_model_exp,
-            ),
+            speed=self.speed_params(exponent=self.dyn_model_exp),
         )
 
     def pursuit_params(self) -> PurePursuitParams:
@@ -162,17 +152,10 @@ class GlobalTwoStageConfig(PlannerConfig):
             l_s=self.lookahead_speed,
             wheelbase=self.wheelbase,
             max_steer=self.max_steer,
-            friction_factor=self.friction_factor,
+            cap_accel=self.steer_cap_accel,
             offset_gain=self.offset_gain,
             speed_preview=self.speed_preview,
         )
-
-
-def default_cache_dir() -> Path:
-    """``platformdirs.user_cache_dir("lmrace")/racelines``."""
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir(APP_NAME)) / CACHE_SUBDIR
 
 
 def raceline_key(track: Track, params: RacelineParams) -> str:
@@ -327,19 +310,16 @@ class GlobalTwoStage:
         return {"raceline_fallback": int(self.fallback)}
 
 
-def _factory(config: RunConfig, timers: Timers, track: Track) -> GlobalTwoStage:
-    cfg: GlobalTwoStageConfig = config.planner  # type: ignore[assignment]
-    cache = Path(cfg.cache_dir).expanduser() if cfg.cache_dir else default_cache_dir()
-    return GlobalTwoStage(cfg, track, timers, cache_dir=cache)
+def _factory(ctx: PlannerContext) -> GlobalTwoStage:
+    cfg: GlobalTwoStageConfig = ctx.config.planner  # type: ignore[assignment]
+    cache = Path(cfg.cache_dir).expanduser() if cfg.cache_dir else user_cache_dir(CACHE_SUBDIR)
+    return GlobalTwoStage(cfg, ctx.track, ctx.timers, cache_dir=cache)
 
 
-SPEC = register(
-    PlannerSpec(
-        name="global-two-stage",
-        config_cls=GlobalTwoStageConfig,
-        yaml_file="global-two-stage.yaml",
-        factory=_factory,
-        needs_map=True,
-        summary="Offline minimum-curvature raceline + speed profile, pure pursuit (true pose)",
-    )
+SPEC = PlannerSpec(
+    name="global-two-stage",
+    planner_cls=GlobalTwoStage,
+    config_cls=GlobalTwoStageConfig,
+    factory=_factory,
+    summary="Offline minimum-curvature raceline + speed profile, pure pursuit (true pose)",
 )

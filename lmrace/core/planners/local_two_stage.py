@@ -32,19 +32,18 @@ faster than
 
 and, because it replans 25 times a second while the horizon moves forward, it only ever
 brakes for corners it can see, or for the possibility of one just beyond what it sees.
-The alternatives are configurable (``free``: v_max, the author's; ``stop``: 0). Measured
-on lap 0 at mu 0.6 (aut / esp / gbr, s): ``corner`` 18.57 / 39.27 / 34.62, ``free``
-18.34 / 38.62 / 33.99 (1.3 % faster, but it assumes a straight beyond every horizon),
-``stop`` 18.85 / 39.84 / 35.22 (1.5 % slower). Starting the profile at the measured speed
-(``start_speed: measured``, command previewed 0.4 m + 0.1 s ahead) costs 6-9 %:
-20.22 / 41.35 / 36.70.
+The alternatives are configurable (``free``: v_max, the author's, which assumes a
+straight beyond every horizon; ``stop``: 0). ``benchmarks/local_planner_options.py``
+races each choice and prints its lap times.
 
 Curvature for the speed profile
 -------------------------------
 The profile reads the path's curvature from chords over ``curvature_window`` (3 m; the
-global planner's raceline uses 2 m on its 0.2 m spacing). With 3 m the car's measured
-lateral acceleration on gbr at mu 0.6 (p99 13.3 m/s^2) stays below the global planner's
-at the same mu (p99 14.3 m/s^2), so the two are compared at equal aggressiveness.
+global planner's raceline uses 2 m on its 0.2 m spacing): a wider window smooths the
+curvature noise of a path planned on a fresh, noisy local map, so the profile does not
+brake for kinks that pure pursuit with its lookahead never drives. ``laps.csv`` records the
+lateral acceleration each lap really reached, so the comparison with the global planner
+shows the aggressiveness as well as the lap time.
 
 Failures
 --------
@@ -66,12 +65,12 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
-from lmrace.core.config import PlannerConfig, RunConfig
-from lmrace.core.control import lookahead_point, nearest_point, pure_pursuit_steer
+from lmrace.core.config import PlannerConfig
+from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
 from lmrace.core.mincurv import MinCurvParams, MinCurvSolver, TrajoptError, anchor_reference
-from lmrace.core.planners.base import Action, PlannerSpec, ScanObservation, register
-from lmrace.core.speed import SpeedParams, speed_profile
+from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
+from lmrace.core.speed import SpeedLimits, speed_profile
 from lmrace.core.timing import Timers
 from lmrace.core.trajopt import numerical_heading_curvature
 
@@ -80,19 +79,9 @@ MIN_PATH_POINTS = 3
 
 
 @dataclass(frozen=True)
-class LocalTwoStageConfig(PlannerConfig):
+class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
     """Parameters of ``local-two-stage`` (defaults: the paper author's, bugs fixed)."""
 
-    mu: float = 0.6
-    """Friction coefficient the speed profile assumes (-)."""
-    ax_max: float = 8.5
-    """Longitudinal acceleration limit at mu = 1 (m/s^2); scaled by mu."""
-    ay_max: float = 8.5
-    """Lateral acceleration limit at mu = 1 (m/s^2); scaled by mu."""
-    a_machine: float = 8.5
-    """Motor acceleration limit (m/s^2), not scaled by mu."""
-    v_max: float = 8.0
-    """Speed cap of the profile (m/s)."""
     kappa_bound: float = 0.8
     """Curvature bound of the QP (1/m)."""
     qp_ridge: float = 0.01
@@ -143,11 +132,6 @@ class LocalTwoStageConfig(PlannerConfig):
 
     def __post_init__(self) -> None:
         positive = (
-            "mu",
-            "ax_max",
-            "ay_max",
-            "a_machine",
-            "v_max",
             "kappa_bound",
             "end_kappa",
             "lookahead_const",
@@ -155,7 +139,8 @@ class LocalTwoStageConfig(PlannerConfig):
             "max_steer",
             "curvature_window",
         )
-        bad = [f"{name} must be > 0" for name in positive if not getattr(self, name) > 0]
+        bad = self.check_limits()
+        bad += [f"{name} must be > 0" for name in positive if not getattr(self, name) > 0]
         non_negative = ("path_exclusion", "preview_const", "preview_speed", "qp_ridge",
                         "anchor_gap", "lookahead_speed", "steer_cap_accel",
                         "min_fallback_length")  # fmt: skip
@@ -218,13 +203,7 @@ class LocalTwoStage:
             kappa_bound=config.kappa_bound,
             ridge=config.qp_ridge,
         )
-        self.speed_params = SpeedParams(
-            mu=config.mu,
-            ax_max=config.ax_max,
-            ay_max=config.ay_max,
-            a_machine=config.a_machine,
-            v_max=config.v_max,
-        )
+        self.speed_params = config.speed_params()
         if config.end_speed == "corner":
             self.v_end: float | None = min(
                 config.v_max, math.sqrt(config.mu * config.ay_max / config.end_kappa)
@@ -255,9 +234,9 @@ class LocalTwoStage:
         self._last_action = action
         return action
 
-    def explain(self, scan: np.ndarray, speed: float) -> LocalPlan:
-        """The full plan (local map, path, speeds) for one scan, for figures and tests."""
-        return self.plan_on(extract(scan, self.angles, self.config.localmap), speed)
+    def snapshot(self) -> LocalPlan | None:
+        """The plan made at the last step (local map, path, speeds), for figures."""
+        return self._previous
 
     # ------------------------------------------------------------------ stages
     def plan_on(self, local_map: LocalMap, speed: float) -> LocalPlan:
@@ -355,16 +334,13 @@ class LocalTwoStage:
         cfg = self.config
         if plan.source == "stop":
             return Action(0.0, 0.0)
-        origin = np.zeros(2)
-        i, t, _ = nearest_point(plan.path, origin, closed=False)
+        car = np.zeros(3)
+        i, t, _ = nearest_point(plan.path, car[:2], closed=False)
         l_d = cfg.lookahead_const + cfg.lookahead_speed * max(float(speed), 0.0)
-        point, _, _ = lookahead_point(plan.path, origin, False, i, t, l_d)
-        steer = pure_pursuit_steer(np.zeros(3), point, cfg.wheelbase)
-        steer = min(max(steer, -cfg.max_steer), cfg.max_steer)
+        steer, _ = pursuit_steer(plan.path, car, False, (i, t), l_d, cfg.wheelbase, cfg.max_steer)
         v_cmd = self._speed_command(plan, i, t, speed)
-        if cfg.steer_cap_accel > 0 and steer != 0.0:
-            kappa = math.tan(abs(steer)) / cfg.wheelbase
-            v_cmd = min(v_cmd, math.sqrt(cfg.steer_cap_accel / kappa))
+        if cfg.steer_cap_accel > 0:
+            v_cmd = min(v_cmd, steer_speed_cap(steer, cfg.steer_cap_accel, cfg.wheelbase))
         return Action(steer, v_cmd)
 
     def _speed_command(self, plan: LocalPlan, i: int, t: float, speed: float) -> float:
@@ -378,22 +354,18 @@ class LocalTwoStage:
         return float(np.interp(s_cmd, s_nodes, plan.speeds))
 
 
-def _factory(config: RunConfig, timers: Timers) -> LocalTwoStage:
+def _factory(ctx: PlannerContext) -> LocalTwoStage:
     """Build from the run: the sensor's range and the planner period come from the run's
     lidar and simulator sections, so the local map reads "no return" where the LiDAR does."""
-    cfg: LocalTwoStageConfig = config.planner  # type: ignore[assignment]
-    cfg = replace(cfg, localmap=replace(cfg.localmap, max_range=config.lidar.max_range))
-    period = config.simulator.dt * config.simulator.substeps
-    return LocalTwoStage(cfg, config.lidar.angles(), timers, period)
+    cfg: LocalTwoStageConfig = ctx.config.planner  # type: ignore[assignment]
+    cfg = replace(cfg, localmap=replace(cfg.localmap, max_range=ctx.config.lidar.max_range))
+    return LocalTwoStage(cfg, ctx.beam_angles, ctx.timers, ctx.period)
 
 
-SPEC = register(
-    PlannerSpec(
-        name="local-two-stage",
-        config_cls=LocalTwoStageConfig,
-        yaml_file="local-two-stage.yaml",
-        factory=_factory,
-        needs_map=False,
-        summary="Local map -> minimum-curvature path + speed profile -> pure pursuit",
-    )
+SPEC = PlannerSpec(
+    name="local-two-stage",
+    planner_cls=LocalTwoStage,
+    config_cls=LocalTwoStageConfig,
+    factory=_factory,
+    summary="Local map -> minimum-curvature path + speed profile -> pure pursuit",
 )

@@ -176,3 +176,35 @@ def plot_speed_comparison(
     if title:
         ax.set_title(title)
     return _save(fig, out)
+
+
+PLAN_FRACTIONS = (0.12, 0.34)
+"""Where along a lap :func:`plot_lap_plans` shows the planner's plans (fraction of steps)."""
+
+
+def plot_lap_plans(
+    log, out: Path, title: str = "", fractions: tuple[float, ...] = PLAN_FRACTIONS
+) -> Path | None:
+    """The plans a local planner really made during a lap (its recorded snapshots).
+
+    Args:
+        log: a :class:`~lmrace.core.simulator.LapLog` raced with ``snapshots=True``.
+        out: destination PNG.
+        title: figure title.
+        fractions: where along the lap (fraction of its steps) to show a plan.
+
+    Returns:
+        The path written, or None when the lap holds no plan snapshots.
+    """
+    from lmrace.core.simulator import T_T
+
+    plans = log.snapshots
+    if not plans or all(p is None for p in plans):
+        return None
+    panels = []
+    for frac in fractions:
+        k = min(int(frac * len(plans)), len(plans) - 1)
+        if plans[k] is not None:
+            t = float(log.trace[k, T_T])
+            panels.append({"plan": plans[k], "label": f"lap {log.lap}, step {k}, t = {t:.2f} s"})
+    return plot_local_plans(panels, out, title=title) if panels else None

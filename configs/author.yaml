@@ -1,0 +1,29 @@
+# Author parity: every switch that makes lmrace behave as the paper author's code did,
+# bugs included, in one place. Pass with --config configs/author.yaml to compare a faithful
+# run with lmrace's defaults (which fix those bugs). Each line names what it restores.
+#
+# Not reproducible by a switch (lmrace keeps the fix): the asymmetric collision footprint
+# of the article-era simulator, its LiDAR overshoot of ~0.025 m and 2000-bin beam
+# directions, its lap cut-off at 99.5 % progress, and FTG's smoothing before clipping and
+# one-beam-lopsided bubble.
+simulator:
+  edge_points: 0              # collisions tested at the body's four corners only
+planners:
+  local-two-stage:
+    end_speed: free           # the end of the visible map assumed drivable at v_max (8 m/s)
+    start_anchor: centreline  # the path pinned to the first local centre point, behind the car
+    steer_cap_accel: 0.0      # no steering speed cap
+    localmap:
+      wall_choice: first_last   # first candidate wall on the right, last on the left
+      arclength_window: 1       # raw chord lengths (noise inflates the walls' length)
+      clip_short_ends: false    # visible run ended by the width test only
+  global-two-stage:
+    cost_form: tph            # the QP cost with the doubled linear term of TPH's code
+    profile: open             # speed profile from v_max, closing element skipped
+    steer_cap_accel: 11.772   # sqrt(f g L / tan|delta|) with f = 1.2 (ART)
+    speed_preview: 0.0        # the speed command read at the car
+    join_distance: 0.0        # steer straight onto the raceline from the start
+  ftg:
+    gap_rule: leftmost        # the first wide-enough gap from the left, not the best
+    obstacle_range: 0.0       # only the bubble makes obstacles
+    lateral_accel: 0.0        # the step speed rule (3 / 5 / 5 m/s on the steering angle)
