@@ -268,3 +268,19 @@ def test_bad_config_raises() -> None:
     for bad in ({"num_beams": 0}, {"max_range": -1.0}, {"noise_std": -0.1}):
         with pytest.raises(ConfigError):
             ScanSimulator(grid, LidarConfig(**bad))
+
+
+def test_cast_from_many_poses_equals_single_scans():
+    """ScanSimulator.cast (many poses, a subset of beams) is exactly the single-pose scan."""
+    from lmrace.core.maps import BUNDLED_MAPS_DIR, find_track, load_circuit
+
+    circuit = load_circuit(find_track("lmr1", [BUNDLED_MAPS_DIR]))
+    scanner = ScanSimulator(circuit.grid, LidarConfig())
+    poses = np.array([circuit.track.pose_at(s) for s in np.linspace(0.0, 80.0, 17)])
+    poses = np.vstack([poses, [[1e6, 0.0, 0.0]], [[0.0, 0.0, np.nan]]])  # off the map, bad yaw
+    beams = np.arange(0, 1080, 24)
+    many = scanner.cast(poses, beams)
+    assert many.shape == (poses.shape[0], beams.size)
+    for row, pose in zip(many, poses, strict=True):
+        np.testing.assert_array_equal(row, scanner.scan(pose)[beams])
+    np.testing.assert_array_equal(scanner.cast(poses), np.array([scanner.scan(p) for p in poses]))

@@ -191,6 +191,39 @@ def cast_scan(
         out[i] = _cast_beam(u0, v0, c * inv_res, s * inv_res, t0, field, min_step, max_range)
 
 
+@njit(cache=True)
+def cast_poses(
+    poses: np.ndarray,
+    cos_beams: np.ndarray,
+    sin_beams: np.ndarray,
+    field: np.ndarray,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+    max_range: float,
+    out: np.ndarray,
+) -> None:
+    """Noise-free ranges of the same beams from many poses (e.g. a particle filter's).
+
+    Args:
+        poses: (P, 3) float64 x, y (m) and yaw (rad) of each scanner.
+        cos_beams, sin_beams: (B,) cos and sin of the beam angles relative to the heading.
+        field, resolution, origin_x, origin_y, max_range: as :func:`cast_scan`.
+        out: (P, B) float64, receives the ranges (m); row p is exactly what
+            :func:`cast_scan` gives from ``poses[p]`` (0 on every beam of a pose inside a wall
+            or off the map, or with a non-finite yaw).
+    """
+    for p in range(poses.shape[0]):
+        yaw = poses[p, 2]
+        if not math.isfinite(yaw):
+            out[p, :] = 0.0
+            continue
+        cast_scan(
+            poses[p, 0], poses[p, 1], yaw, cos_beams, sin_beams, field,
+            resolution, origin_x, origin_y, max_range, out[p],
+        )  # fmt: skip
+
+
 class ScanSimulator:
     """Simulated 2D LiDAR on an occupancy grid.
 
@@ -227,6 +260,25 @@ class ScanSimulator:
         self._res = float(grid.resolution)
         self._ox, self._oy = (float(v) for v in grid.origin)
         self._max_range = float(cfg.max_range)
+
+    def cast(self, poses: np.ndarray, beams: np.ndarray | None = None) -> np.ndarray:
+        """Noise-free ranges from many poses at once (:func:`cast_poses`).
+
+        Args:
+            poses: (P, 3) x, y (m), yaw (rad).
+            beams: indices of the beams to cast (default all), e.g. every 24th.
+
+        Returns:
+            (P, len(beams)) float64 ranges (m).
+        """
+        poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+        cos, sin = (self._cos, self._sin) if beams is None else (self._cos[beams], self._sin[beams])
+        out = np.empty((poses.shape[0], cos.shape[0]))
+        cast_poses(
+            poses, np.ascontiguousarray(cos), np.ascontiguousarray(sin), self._field,
+            self._res, self._ox, self._oy, self._max_range, out,
+        )  # fmt: skip
+        return out
 
     @property
     def num_beams(self) -> int:
