@@ -1,5 +1,5 @@
-"""``python -m lmrace`` runs the CLI."""
+"""``python -m lmrace`` runs the command line (:mod:`lmrace.entry`)."""
 
-from lmrace.cli import main
+from lmrace.entry import main
 
 main()

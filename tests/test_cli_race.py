@@ -70,9 +70,10 @@ def test_race_plots_each_lap(tmp_path):
             "simulator.time_limit=3",
         ],
     )
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 1, result.output  # the lap timed out: results, then exit 1
     assert (out / "lap0.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert read_laps(out)[0]["status"] == "timeout"
+    assert "incomplete: laps 0 (timeout)" in result.stderr
 
 
 def test_profile_writes_timing(tmp_path):
@@ -91,7 +92,7 @@ def test_profile_writes_timing(tmp_path):
             "simulator.time_limit=2",
         ],
     )
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 1, result.output  # the one lap timed out
     with open(out / "timing.csv") as fh:
         rows = {r["component"]: r for r in csv.DictReader(fh)}
     assert {"scan", "dynamics", "collision", "progress", "sim_step"} <= set(rows)

@@ -157,16 +157,29 @@ def test_racetracks_folder_given_directly(paper_dir: Path, tmp_path: Path) -> No
     assert find_track("solo", [folder]).layout == "racetracks"
 
 
-def test_centerline_column_variants(tmp_path: Path) -> None:
-    rows = [(0, 0), (1, 0), (1, 1), (0, 1)]
-    three = tmp_path / "three.csv"
-    three.write_text("".join(f"{x},{y},2.0\n" for x, y in rows))
-    five = tmp_path / "five.csv"
-    five.write_text("# x,y,z,wr,wl\n" + "".join(f"{x}, {y}, 9, 0.5, 0.7\n" for x, y in rows))
-    _, w3 = read_centerline(three)
-    assert np.allclose(w3, 1.0)
-    p5, w5 = read_centerline(five)
-    assert p5.shape == (4, 2) and np.allclose(w5, [0.5, 0.7])
+@pytest.mark.parametrize("columns", [1, 3, 5, 6])
+def test_centerline_needs_4_or_2_columns(tmp_path: Path, columns: int) -> None:
+    """A 3-column file used to be read as a total width: now neither 2 nor 4 is an error."""
+    bad = tmp_path / "bad.csv"
+    bad.write_text("".join(",".join(["1.0"] * columns) + "\n" for _ in range(6)))
+    with pytest.raises(maps.TrackFormatError, match="expected 4 comma-separated columns"):
+        read_centerline(bad)
+
+
+def test_two_column_centre_line_gets_its_widths_from_the_map(tmp_path: Path) -> None:
+    """x, y only: the widths are measured on the map along the normals."""
+    source = find_track("lmr1", [BUNDLED_MAPS_DIR])
+    full = maps.load_circuit(source)
+    folder = tmp_path / "t"
+    folder.mkdir()
+    for suffix in (".yaml", ".png"):
+        (folder / f"lmr1{suffix}").write_bytes(source.yaml_path.with_suffix(suffix).read_bytes())
+    points = full.track.points
+    text = "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in points)
+    (folder / "lmr1_centerline.csv").write_text(text)
+    measured = maps.load_circuit(find_track("lmr1", [folder]))
+    # the generator's corridor is width/2 = 1 m each side, in 0.05 m cells
+    np.testing.assert_allclose(measured.track.widths, full.track.widths, atol=0.06)
 
 
 def test_bundled_tracks_found() -> None:
@@ -403,7 +416,7 @@ def test_bad_map_files(bad_dir: Path, mutate, expected: str) -> None:
 
 
 def test_list_reports_unreadable_track(bad_dir: Path) -> None:
-    (bad_dir / "bad_centerline.csv").write_text("1,2\n")
+    (bad_dir / "bad_centerline.csv").write_text("1,2,3\n")
     rows = {r.name: r for r in list_tracks([bad_dir])}
     assert rows["bad"].error is not None and "line 1" in rows["bad"].error
 

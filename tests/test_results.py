@@ -21,9 +21,9 @@ from lmrace.core.simulator import TRACE_COLUMNS
 runner = CliRunner()
 
 
-def invoke(*args):
+def invoke(*args, code=0):
     result = runner.invoke(app, list(args))
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == code, result.output
     return result
 
 
@@ -73,7 +73,7 @@ def test_aggressiveness_columns_are_physical(race_folder):
 def test_read_run_round_trips_a_profile(tmp_path):
     out = tmp_path / "prof"
     invoke("profile", "-p", "ftg", "-m", "lmr1", "--out", str(out),
-           "--set", "simulator.time_limit=3")  # fmt: skip
+           "--set", "simulator.time_limit=3", code=1)  # fmt: skip (the lap times out: exit 1)
     run = read_run(out)
     assert run.kind == "profile"
     assert {"planner_total", "planning", "scan", "dynamics"} <= set(run.timing["component"])

@@ -14,7 +14,8 @@ from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.planners.base import Action, ScanObservation
 from lmrace.core.planners.registry import planner_spec
-from lmrace.core.results import COMPUTE_COLUMNS, LAPS_FILE, RUN_FILE, write_race
+from lmrace.core.results import COMPUTE_COLUMNS, LAPS_FILE, RUN_FILE
+from lmrace.core.runs import write_race
 from lmrace.core.simulator import Simulator, start_positions
 from lmrace.core.track import Track
 

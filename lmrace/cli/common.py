@@ -1,4 +1,9 @@
-"""Pieces every command shares: option types, the user-error boundary, Rich consoles."""
+"""Pieces every command shares: option types, exit codes, the error boundary, consoles.
+
+Exit codes of every command: 0, it did what was asked; 1, the experiment ran but some laps
+did not complete (crash or timeout; results written); 2, bad input (one line on stderr);
+130, interrupted (Ctrl-C or SIGTERM; what finished is kept).
+"""
 
 from __future__ import annotations
 
@@ -14,8 +19,12 @@ from rich.markup import escape
 
 from lmrace.errors import LmraceError
 
+INCOMPLETE_EXIT = 1
+"""Exit code of a run in which some laps did not complete."""
 USER_ERROR_EXIT = 2
 """Exit code of every error caused by user input."""
+INTERRUPTED_EXIT = 130
+"""Exit code of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT, the shell convention)."""
 
 console = Console()
 """Tables and results (stdout)."""
@@ -24,15 +33,38 @@ err_console = Console(stderr=True)
 
 MapsDirOption = Annotated[
     list[Path] | None,
-    typer.Option("--maps-dir", help="Folder to search for tracks first (repeatable)."),
+    typer.Option(
+        "--maps-dir", metavar="DIR", help="Folder to search for tracks first (repeatable)."
+    ),
 ]
 ConfigOption = Annotated[
     Path | None,
-    typer.Option("--config", help="YAML file with vehicle/simulator/lidar/planner sections."),
+    typer.Option(
+        "--config",
+        metavar="FILE",
+        help="YAML with vehicle/simulator/lidar/planner/planners sections, e.g. "
+        "configs/paper.yaml.",
+    ),
 ]
 SetOption = Annotated[
     list[str] | None,
-    typer.Option("--set", help="Override one value: section.key=value (repeatable)."),
+    typer.Option(
+        "--set",
+        metavar="KEY=VALUE",
+        help="Override one value, e.g. planner.mu=0.7 (repeatable, applied last).",
+    ),
+]
+ForceOption = Annotated[
+    bool,
+    typer.Option("--force", help="Replace the lmrace run already in the output folder."),
+]
+ResumeOption = Annotated[
+    bool,
+    typer.Option(
+        "--resume",
+        help="Keep the laps an identical earlier run finished in the output folder and race "
+        "the rest.",
+    ),
 ]
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -57,14 +89,24 @@ def fail(message: str) -> typer.Exit:
     return typer.Exit(USER_ERROR_EXIT)
 
 
+class Interrupted(Exception):
+    """A command stopped by Ctrl-C or SIGTERM; the message says what was kept."""
+
+
 def user_errors(func: F) -> F:
-    """Turn an :class:`LmraceError` (or an OSError) raised by a command into one line and
-    exit code 2."""
+    """The error boundary of a command: an :class:`LmraceError` (or an OSError) becomes one
+    line and exit code 2; an interrupt one line and exit code 130."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
+        except (KeyboardInterrupt, Interrupted) as exc:
+            message = f": {escape(str(exc))}" if isinstance(exc, Interrupted) else ""
+            err_console.print(
+                f"[bold yellow]interrupted[/]{message}", highlight=False, soft_wrap=True
+            )
+            raise typer.Exit(INTERRUPTED_EXIT) from None
         except LmraceError as exc:
             raise fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
         except OSError as exc:  # a file that cannot be written or read, the disk full, ...
@@ -96,6 +138,23 @@ def check_out_dir(path: Path) -> Path:
     return path
 
 
+def folder_mode(force: bool, resume: bool) -> str:
+    """``new``, ``force`` or ``resume`` from the two flags (both: an error)."""
+    if force and resume:
+        raise LmraceError("--force and --resume exclude each other")
+    return "force" if force else "resume" if resume else "new"
+
+
+def planner_names() -> str:
+    """The registered planner names, comma-separated, read from the package metadata alone
+    (no planner module is imported, so ``--help`` stays fast)."""
+    from importlib.metadata import entry_points
+
+    from lmrace.core.planners.registry import ENTRY_POINT_GROUP
+
+    return ", ".join(sorted({ep.name for ep in entry_points(group=ENTRY_POINT_GROUP)}))
+
+
 ENV_MAPS = "LMRACE_MAPS"
 """Colon-separated (os.pathsep) folders searched after ``--maps-dir``."""
 ENV_DATA_DIR = "LMRACE_DATA_DIR"
@@ -122,9 +181,16 @@ def env_maps_dirs() -> list[Path]:
 
 
 def track_folders(maps_dir: list[Path] | None, cache_dir: Path | None = None) -> list[Path]:
-    """The search path of every command: --maps-dir, $LMRACE_MAPS, ./maps, bundled, cache."""
+    """The search path of every command: --maps-dir, $LMRACE_MAPS, ./maps, bundled, cache.
+
+    Raises:
+        LmraceError: a ``--maps-dir`` that is not a folder.
+    """
     from lmrace.core.maps import BUNDLED_MAPS_DIR, search_path
 
+    for folder in maps_dir or []:
+        if not Path(folder).expanduser().is_dir():
+            raise LmraceError(f"--maps-dir {folder}: not a folder")
     return search_path(
         maps_dir or [],
         env_maps_dirs(),
@@ -135,8 +201,21 @@ def track_folders(maps_dir: list[Path] | None, cache_dir: Path | None = None) ->
 
 
 def load_circuit(name: str, maps_dir: list[Path] | None):
-    """Find and load a track the way every command does (search path incl. $LMRACE_MAPS)."""
+    """Find and load a track the way every command does: by name on the search path
+    (incl. $LMRACE_MAPS), or by the path of its map ``.yaml``."""
     from lmrace.core.maps import find_track
     from lmrace.core.maps import load_circuit as load
+    from lmrace.core.maps.layouts import RACETRACKS_MAP_SUFFIX, yaml_stem
 
+    path = Path(name).expanduser()
+    stem = yaml_stem(path.name)
+    if stem is not None and path.is_file():
+        if stem.endswith(RACETRACKS_MAP_SUFFIX):  # the racetracks layout: Name/Name_map.yaml
+            stem = stem[: -len(RACETRACKS_MAP_SUFFIX)]
+            folders = [path.parent.parent, path.parent]
+        else:
+            folders = [path.parent]
+        return load(find_track(stem, folders))
+    if stem is not None:
+        raise LmraceError(f"--map {name}: no such file")
     return load(find_track(name, track_folders(maps_dir)))

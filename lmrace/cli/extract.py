@@ -15,17 +15,20 @@ from typing import Annotated
 import typer
 
 from lmrace.cli.common import (
+    ForceOption,
+    Interrupted,
     MapsDirOption,
     SetOption,
-    check_out_dir,
     console,
     default_results_dir,
     err_console,
+    folder_mode,
     load_circuit,
     progress_bar,
     user_errors,
 )
 from lmrace.errors import LmraceError
+from lmrace.interrupts import check_stop
 
 DEFAULT_MAPS = "aut,esp,gbr"
 """The paper's three tracks."""
@@ -39,6 +42,7 @@ StudyConfigOption = Annotated[
     Path | None,
     typer.Option(
         "--config",
+        metavar="FILE",
         help="YAML file with vehicle/simulator/lidar/planner (the driver)/localmap sections.",
     ),
 ]
@@ -62,7 +66,7 @@ def parse_maps(text: str) -> list[str]:
     return list(names.values())
 
 
-def _study_with_progress(circuits, config, step):
+def _study_with_progress(circuits, config, step, on_map):
     """:func:`~lmrace.core.extraction.run_study` under one progress bar per track."""
     from lmrace.core.extraction import run_study
 
@@ -79,6 +83,7 @@ def _study_with_progress(circuits, config, step):
         counts = dict.fromkeys(tasks, 0)
 
         def on_step(name: str, lap: int, t: float) -> None:
+            check_stop()
             counts[name] += 1
             if counts[name] % PROGRESS_EVERY == 0:
                 progress.update(
@@ -87,7 +92,7 @@ def _study_with_progress(circuits, config, step):
                     description=f"extract on {name}: lap {lap} t={t:5.1f} s",
                 )
 
-        result = run_study(circuits, config, step, on_step)
+        result = run_study(circuits, config, step, on_step, on_map)
         for study in result.maps:
             progress.update(tasks[study.name], completed=study.n_steps, total=study.n_steps)
     return result
@@ -145,26 +150,40 @@ def _tables(result, rows):
 
 def extract(
     maps: Annotated[
-        str, typer.Option("--maps", help="Comma-separated track names.")
+        str, typer.Option("--maps", metavar="A,B,...", help="Comma-separated track names.")
     ] = DEFAULT_MAPS,
     speed: Annotated[
         float | None,
-        typer.Option("--speed", help="Driver speed (m/s); default planner.speed = 3."),
+        typer.Option(
+            "--speed", min=0.1, max=20.0, metavar="M/S",
+            help="Driver speed (m/s) [default: planner.speed = 3].",
+        ),
     ] = None,
-    laps: Annotated[int, typer.Option("--laps", "-n", min=1, help="Laps per track.")] = 1,
+    laps: Annotated[
+        int, typer.Option("--laps", "-n", min=1, max=100, metavar="N", help="Laps per track.")
+    ] = 1,
     step: Annotated[
         int | None,
         typer.Option(
-            "--step", min=0, help="Step of the extraction figure (default: chosen per map)."
+            "--step", min=0, max=10**6, metavar="K",
+            help="Step of the extraction figure [default: chosen per map].",
         ),
     ] = None,
     out: Annotated[
-        Path | None, typer.Option("--out", help="Output folder (default results/extract_*).")
+        Path | None,
+        typer.Option(
+            "--out", metavar="DIR", help="Output folder [default: results/extract_<time>]."
+        ),
     ] = None,
+    force: ForceOption = False,
     config: StudyConfigOption = None,
     set_: SetOption = None,
     seed: Annotated[
-        int | None, typer.Option("--seed", help="Run seed (default: simulator.seed).")
+        int | None,
+        typer.Option(
+            "--seed", min=0, max=2**32 - 1, metavar="N",
+            help="Run seed [default: simulator.seed].",
+        ),
     ] = None,
     maps_dir: MapsDirOption = None,
 ) -> None:
@@ -178,12 +197,29 @@ def extract(
     """
     from lmrace.core.extraction import resolve_study_config, stats_rows
     from lmrace.core.results import write_study
+    from lmrace.core.runs import prepare_folder
 
     cfg = resolve_study_config(config, set_ or [], seed=seed, speed=speed, laps=laps)
     circuits = [load_circuit(name, maps_dir) for name in parse_maps(maps)]
-    out_dir = check_out_dir(out or default_results_dir("extract"))
-    result = _study_with_progress(circuits, cfg, step)
-    write_study(result, out_dir, command=sys.argv)
+    out_dir = out or default_results_dir("extract")
+    prepare_folder(out_dir, folder_mode(force, False), "", 0)
+
+    done = {}
+
+    def on_map(partial) -> None:  # every finished map is on disk before the next starts
+        check_stop()
+        write_study(partial, out_dir, [partial.maps[-1].name], sys.argv, status="running")
+        done["study"] = partial
+        check_stop()
+
+    try:
+        result = _study_with_progress(circuits, cfg, step, on_map)
+    except KeyboardInterrupt:
+        if "study" in done:
+            write_study(done["study"], out_dir, False, sys.argv, status="interrupted")
+        kept = len(done["study"].maps) if "study" in done else 0
+        raise Interrupted(f"kept {kept} finished map(s) in {out_dir}") from None
+    write_study(result, out_dir, False, sys.argv)  # the final run.yaml: status complete
     for study in result.maps:
         if study.note:
             err_console.print(f"[yellow]warning:[/] {study.note}", highlight=False)

@@ -40,10 +40,15 @@ DEFAULT_SHOW_DIR = RESULTS_DIR / "maps"
 DEFAULT_GENERATE_DIR = Path(CWD_MAPS)
 """Where ``maps generate`` writes by default (``./maps``, searched by every command)."""
 SHOW_DPI = 150
+MAX_DPI = 600
+"""Highest ``maps show --dpi``: a figure of about 5000 x 6000 pixels."""
+MAX_TIMEOUT = 600.0
+"""Longest ``maps fetch --timeout`` (s)."""
 
 app = typer.Typer(
     name="maps",
     no_args_is_help=True,
+    rich_markup_mode=None,
     help="Find, show, fetch and generate tracks.",
 )
 
@@ -113,7 +118,9 @@ def show_command(
         Path | None,
         typer.Option("--out", "-o", help="PNG to write (default results/maps/NAME.png)."),
     ] = None,
-    dpi: Annotated[int, typer.Option(help="Resolution of the PNG.", min=30)] = SHOW_DPI,
+    dpi: Annotated[
+        int, typer.Option(help="Resolution of the PNG (dots per inch).", min=30, max=MAX_DPI)
+    ] = SHOW_DPI,
     maps_dir: MapsDirOption = None,
     cache_dir: CacheDirOption = None,
 ) -> None:
@@ -160,7 +167,12 @@ def fetch_command(
     cache_dir: CacheDirOption = None,
     timeout: Annotated[
         float | None,
-        typer.Option(help="Seconds to wait for the server (default 30).", show_default=False),
+        typer.Option(
+            help="Seconds to wait for the server (default 30).",
+            show_default=False,
+            min=0.1,
+            max=MAX_TIMEOUT,
+        ),
     ] = None,
 ) -> None:
     """Download tracks from their public sources into the cache (sha256 verified)."""
@@ -218,14 +230,22 @@ def generate_command(
     ] = None,
     length: Annotated[
         float | None,
-        typer.Option(help="Centre-line length in m (default 100).", show_default=False),
+        typer.Option(
+            help="Centre-line length in m (default 100).", show_default=False, min=20, max=2000
+        ),
     ] = None,
     width: Annotated[
-        float | None, typer.Option(help="Track width in m (default 2).", show_default=False)
+        float | None,
+        typer.Option(help="Track width in m (default 2).", show_default=False, min=0.5, max=10),
     ] = None,
     resolution: Annotated[
         float | None,
-        typer.Option(help="Map resolution in m/pixel (default 0.05).", show_default=False),
+        typer.Option(
+            help="Map resolution in m/pixel (default 0.05).",
+            show_default=False,
+            min=0.01,
+            max=1.0,
+        ),
     ] = None,
     recipe: Annotated[
         Path | None,

@@ -9,41 +9,69 @@ from typing import Annotated
 import typer
 
 from lmrace.cli.common import (
+    INCOMPLETE_EXIT,
     ConfigOption,
+    ForceOption,
+    Interrupted,
     MapsDirOption,
+    ResumeOption,
     SetOption,
-    check_out_dir,
     console,
     default_results_dir,
     err_console,
+    folder_mode,
     load_circuit,
+    planner_names,
     progress_bar,
     user_errors,
 )
 from lmrace.errors import LmraceError
+from lmrace.interrupts import check_stop
 
 PROGRESS_EVERY = 25
 """Planner steps between progress-bar refreshes."""
+MAX_LAPS = 1000
+"""Most laps one race may ask for."""
 
 PlannerOption = Annotated[
-    str, typer.Option("--planner", "-p", help="Planner name (see `lmrace planners`).")
+    str,
+    typer.Option(
+        "--planner", "-p", metavar="NAME", help=f"Planner: {planner_names()} (`lmrace planners`)."
+    ),
 ]
-MapOption = Annotated[str, typer.Option("--map", "-m", help="Track name.")]
+MapOption = Annotated[
+    str,
+    typer.Option(
+        "--map", "-m", metavar="TRACK", help="Track name (`lmrace maps list`), or its map .yaml."
+    ),
+]
 SeedOption = Annotated[
-    int | None, typer.Option("--seed", help="Run seed (default: simulator.seed).")
+    int | None,
+    typer.Option(
+        "--seed", min=0, max=2**32 - 1, metavar="N", help="Run seed [default: simulator.seed]."
+    ),
 ]
-OutOption = Annotated[Path | None, typer.Option("--out", help="Output folder.")]
+LapsOption = Annotated[
+    int, typer.Option("--laps", "-n", min=1, max=MAX_LAPS, metavar="N", help="Laps to race.")
+]
 
 
-def _race_with_progress(circuit, spec, config, laps, **kwargs):
-    """:func:`~lmrace.core.experiment.run_race` under a progress bar (one tick a lap)."""
-    from lmrace.core.experiment import run_race
+def out_option(default: str) -> object:
+    """The ``--out`` option, its default named in the help."""
+    return typer.Option("--out", metavar="DIR", help=f"Output folder [default: {default}].")
+
+
+def _race_with_progress(folder, circuit, spec, config, laps, mode, **options):
+    """:func:`~lmrace.core.experiment.race_into` under a progress bar (one tick a lap);
+    an interrupt becomes :class:`Interrupted` saying what was kept."""
+    from lmrace.core.experiment import RaceInterrupted, race_into
 
     with progress_bar("laps") as progress:
         task = progress.add_task(f"{spec.name} on {circuit.name}", total=laps)
         count = {"n": 0}
 
         def on_step(lap: int, t: float) -> None:
+            check_stop()
             count["n"] += 1
             if count["n"] % PROGRESS_EVERY == 0:
                 progress.update(
@@ -53,48 +81,77 @@ def _race_with_progress(circuit, spec, config, laps, **kwargs):
         def on_lap(log) -> None:
             progress.update(task, completed=log.lap + 1)
 
-        return run_race(circuit, spec, config, laps, on_step=on_step, on_lap=on_lap, **kwargs)
+        try:
+            return race_into(
+                folder, circuit, spec, config, laps, mode, on_step=on_step, on_lap=on_lap,
+                command=sys.argv, **options,
+            )  # fmt: skip
+        except RaceInterrupted as exc:
+            raise Interrupted(str(exc)) from None
 
 
-def _lap_table(result):
+def _finish(outcome) -> None:
+    """Print the lap table and where the results are; exit 1 if some laps did not complete."""
+    console.print(_lap_table(outcome))
+    console.print(f"results: {outcome.folder}")
+    unfinished = outcome.unfinished_laps
+    if unfinished:
+        laps = ", ".join(f"{lap} ({status})" for lap, status in unfinished)
+        err_console.print(f"[bold yellow]incomplete:[/] laps {laps}", highlight=False)
+        raise typer.Exit(INCOMPLETE_EXIT)
+
+
+def _lap_table(outcome):
     from rich.table import Table
 
     from lmrace.core.results import COMPUTE_COLUMNS, LAP_COLUMNS, METRIC_COLUMNS
 
+    result = outcome.result
     table = Table(title=f"{result.planner} on {result.map_name} (seed {result.seed})")
     columns = ("lap", "start s", "status", "time (s)", "mean v", "a_y p99", "ms/step", "counters")
     for col in columns:
         table.add_column(col, justify="left" if col in ("status", "counters") else "right")
-    rows = result.lap_rows()
+    rows = outcome.rows
     styles = {"complete": "green", "crash": "red", "timeout": "yellow"}
     known = set(LAP_COLUMNS) | set(METRIC_COLUMNS) | set(COMPUTE_COLUMNS)
     for row in rows:
         counters = " ".join(f"{k}={v}" for k, v in row.items() if k not in known and v)
         table.add_row(
             str(row["lap"]),
-            f"{row['start_s']:.1f}",
-            f"[{styles[row['status']]}]{row['status']}[/]",
-            f"{row['lap_time_s']:.2f}",
-            f"{row['mean_speed']:.2f}",
-            f"{row['lat_acc_p99_mps2']:.1f}",
-            f"{row['compute_median_ms']:.2f}",
+            _num(row["start_s"], 1),
+            f"[{styles[str(row['status'])]}]{row['status']}[/]",
+            _num(row["lap_time_s"], 2),
+            _num(row["mean_speed"], 2),
+            _num(row["lat_acc_p99_mps2"], 1),
+            _num(row["compute_median_ms"], 2),
             counters or "-",
         )
-    done = [r["lap_time_s"] for r in rows if r["status"] == "complete"]
+    done = [float(r["lap_time_s"]) for r in rows if r["status"] == "complete"]
     mean = f", mean lap time {sum(done) / len(done):.2f} s" if done else ""
+    kept = f"; laps 0-{outcome.kept - 1} kept from the earlier run" if outcome.kept else ""
     table.caption = (
-        f"{len(done)}/{len(rows)} complete{mean}; a_y p99: lateral acceleration (m/s^2); "
-        "ms/step: planner compute, median"
+        f"{len(done)}/{len(rows)} complete{mean}{kept}; a_y p99: lateral acceleration "
+        "(m/s^2); ms/step: planner compute, median"
     )
     return table
+
+
+def _num(value: object, digits: int) -> str:
+    """A table cell of a number that may come back from laps.csv as text."""
+    try:
+        return f"{float(value):.{digits}f}"  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return "-"
 
 
 def race(
     planner: PlannerOption,
     map_name: MapOption,
-    laps: Annotated[int, typer.Option("--laps", "-n", min=1, help="Laps to race.")] = 5,
+    laps: LapsOption = 5,
     seed: SeedOption = None,
-    out: OutOption = None,
+    out: Annotated[Path | None, out_option("results/<planner>_<map>_<time>")] = None,
+    force: ForceOption = False,
+    resume: ResumeOption = False,
     config: ConfigOption = None,
     set_: SetOption = None,
     maps_dir: MapsDirOption = None,
@@ -103,15 +160,20 @@ def race(
         str | None,
         typer.Option(
             "--compare-speed",
+            metavar="NAME",
             help="Also race this planner's lap 0 and plot both speeds against progress.",
         ),
     ] = None,
 ) -> None:
-    """Race a planner for some laps on a track and write laps.csv, traces and PNGs."""
+    """Race a planner for some laps on a track; write laps.csv, traces and PNGs lap by lap.
+
+    Exit codes: 0 every lap complete; 1 some laps crashed or timed out (results written);
+    2 bad input; 130 interrupted (the finished laps are kept; --resume continues).
+    """
     from lmrace.core.experiment import resolve_config, shared_config
     from lmrace.core.planners.registry import planner_spec
-    from lmrace.core.results import write_race
 
+    mode = folder_mode(force, resume)
     spec = planner_spec(planner)
     cfg = resolve_config(spec, config, set_ or [], seed)
     other = None
@@ -122,34 +184,47 @@ def race(
             err_console.print(f"[yellow]note:[/] {other_spec.name} ignores --set {text}")
         other = (other_spec, other_cfg)
     circuit = load_circuit(map_name, maps_dir)
-    out_dir = check_out_dir(out or default_results_dir(spec.name, circuit.name))
-    result = _race_with_progress(circuit, spec, cfg, laps, snapshots=plots)
-    write_race(result, out_dir, command=sys.argv)
-    if plots:
-        _lap_figures(result, circuit, out_dir)
-    if other is not None:
-        _speed_comparison(result, *other, circuit, out_dir)
-    console.print(_lap_table(result))
-    console.print(f"results: {out_dir}")
+    out_dir = out or default_results_dir(spec.name, circuit.name)
+
+    def after(result) -> None:
+        check_stop()
+        if plots and result.laps and result.laps[0].lap == 0:
+            _plan_figure(result, circuit, out_dir)
+        check_stop()
+        if other is not None:
+            _speed_comparison(result, *other, circuit, out_dir)
+        check_stop()
+
+    outcome = _race_with_progress(
+        out_dir, circuit, spec, cfg, laps, mode,
+        lap_figure=_lap_figure(spec.name, circuit) if plots else None,
+        after=after, snapshots=plots,
+    )  # fmt: skip
+    _finish(outcome)
 
 
-def _lap_figures(result, circuit, out_dir: Path) -> None:
-    """``lap<k>.png`` for every lap and, for a planner with plan snapshots, ``local_plans.png``."""
-    from lmrace.core.report.figures import plot_lap_plans, plot_speed_path
+def _lap_figure(planner: str, circuit):
+    """The writer of ``lap<k>.png``: the lap's path coloured by speed over the map."""
+    from lmrace.core.report.figures import plot_speed_path
     from lmrace.core.simulator import T_V, T_X, T_Y
 
-    for log in result.laps:
+    def write(log, path: Path) -> None:
+        check_stop()
         tr = log.trace
         plot_speed_path(
-            circuit.track,
-            circuit.grid,
-            tr[:, T_X],
-            tr[:, T_Y],
-            tr[:, T_V],
-            out_dir / f"lap{log.lap}.png",
-            title=f"{result.planner} on {circuit.name}, lap {log.lap}: {log.status} "
+            circuit.track, circuit.grid, tr[:, T_X], tr[:, T_Y], tr[:, T_V], path,
+            title=f"{planner} on {circuit.name}, lap {log.lap}: {log.status} "
             f"{log.lap_time:.2f} s",
-        )
+        )  # fmt: skip
+        check_stop()
+
+    return write
+
+
+def _plan_figure(result, circuit, out_dir: Path) -> None:
+    """``local_plans.png`` for a planner with plan snapshots (two plans of lap 0)."""
+    from lmrace.core.report.figures import plot_lap_plans
+
     title = f"{result.planner} on {circuit.name}: local racing lines it planned"
     plot_lap_plans(result.laps[0], out_dir / "local_plans.png", title=title)
 
@@ -159,6 +234,8 @@ def _speed_comparison(result, spec, cfg, circuit, out_dir: Path) -> None:
     from lmrace.core.experiment import progress_and_speed, run_race
     from lmrace.core.report.figures import plot_speed_comparison
 
+    if not result.laps or result.laps[0].lap != 0:
+        return  # lap 0 was kept from an earlier run: its trace is on disk, not in memory
     theirs = run_race(circuit, spec, cfg, 1).laps[0]
     mine = result.laps[0]
     length = circuit.track.length
@@ -175,49 +252,60 @@ def profile(
     planner: PlannerOption,
     map_name: MapOption,
     seed: SeedOption = None,
-    out: OutOption = None,
+    out: Annotated[Path | None, out_option("results/profile_<planner>_<map>_<time>")] = None,
+    force: ForceOption = False,
     config: ConfigOption = None,
     set_: SetOption = None,
     maps_dir: MapsDirOption = None,
 ) -> None:
-    """Race one lap with per-component timers and write timing.csv."""
+    """Race one lap with per-component timers and write timing.csv (microseconds per call).
+
+    Components: the simulator's (scan, dynamics, collision, progress, sim_step), the whole
+    planner step (planner_total) and the planner's own sections (perception, planning,
+    localisation).
+    """
     from rich.table import Table
 
     from lmrace.core.experiment import resolve_config
     from lmrace.core.planners.registry import planner_spec
-    from lmrace.core.results import write_race, write_timing
+    from lmrace.core.results import write_timing
     from lmrace.core.timing import TIMING_COLUMNS, Timers
 
+    mode = folder_mode(force, False)
     spec = planner_spec(planner)
     cfg = resolve_config(spec, config, set_ or [], seed)
     circuit = load_circuit(map_name, maps_dir)
-    out_dir = check_out_dir(out or default_results_dir("profile", spec.name, circuit.name))
+    out_dir = out or default_results_dir("profile", spec.name, circuit.name)
     timers = Timers()
-    result = _race_with_progress(circuit, spec, cfg, 1, timers=timers, sim_timers=timers)
-    write_race(result, out_dir, kind="profile", command=sys.argv)
+    outcome = _race_with_progress(
+        out_dir, circuit, spec, cfg, 1, mode, kind="profile", timers=timers, sim_timers=timers,
+        after=lambda result: (check_stop(), write_timing(timers.summary(), out_dir)),
+    )  # fmt: skip
     rows = timers.summary()
-    write_timing(rows, out_dir)
     table = Table(title=f"profile: {spec.name} on {circuit.name} (microseconds per call)")
     for c in TIMING_COLUMNS:
         table.add_column(c, justify="right" if c != "component" else "left")
     for r in rows:
         table.add_row(r["component"], str(r["calls"]), *[f"{r[c]:.1f}" for c in TIMING_COLUMNS[2:]])
-    console.print(_lap_table(result))
     console.print(table)
-    console.print(f"results: {out_dir}")
+    _finish(outcome)
 
 
 def replay(
     commands: Annotated[
         Path,
         typer.Argument(
+            metavar="COMMANDS",
             help="CSV whose header names steer_cmd and speed_cmd (other columns are ignored); "
-            "one row per planner step, e.g. a lap trace of `lmrace race`."
+            "one row per planner step, held for simulator.substeps dynamics steps, e.g. a lap "
+            "trace of `lmrace race`.",
         ),
     ],
     map_name: MapOption,
-    start: Annotated[str, typer.Option("--start", help="Start pose X,Y,YAW (m, m, rad).")],
-    out: Annotated[Path, typer.Option("--out", help="Trace CSV to write.")],
+    start: Annotated[
+        str, typer.Option("--start", metavar="X,Y,YAW", help="Start pose (m, m, rad).")
+    ],
+    out: Annotated[Path, typer.Option("--out", metavar="FILE", help="Trace CSV to write.")],
     walls: Annotated[
         bool, typer.Option("--walls/--no-walls", help="Stop at the first collision.")
     ] = True,

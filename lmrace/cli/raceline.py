@@ -15,6 +15,7 @@ Heavy libraries are imported inside the command.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -22,11 +23,12 @@ import typer
 
 from lmrace.cli.common import (
     ConfigOption,
+    ForceOption,
     MapsDirOption,
     SetOption,
-    check_out_dir,
     console,
     default_results_dir,
+    folder_mode,
     load_circuit,
     user_errors,
 )
@@ -35,8 +37,15 @@ from lmrace.errors import LmraceError
 PLANNER = "global-two-stage"
 """The planner whose parameters the raceline uses."""
 
-MapOption = Annotated[str, typer.Option("--map", "-m", help="Track name.")]
-OutOption = Annotated[Path | None, typer.Option("--out", help="Output folder.")]
+MapOption = Annotated[
+    str, typer.Option("--map", "-m", metavar="TRACK", help="Track name, or its map .yaml.")
+]
+OutOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--out", metavar="DIR", help="Output folder [default: results/raceline_<map>_<time>]."
+    ),
+]
 
 
 class RacelineFailedError(LmraceError):
@@ -46,6 +55,7 @@ class RacelineFailedError(LmraceError):
 def raceline(
     map_name: MapOption,
     out: OutOption = None,
+    force: ForceOption = False,
     config: ConfigOption = None,
     set_: SetOption = None,
     maps_dir: MapsDirOption = None,
@@ -57,18 +67,20 @@ def raceline(
     from lmrace.core.experiment import resolve_config
     from lmrace.core.planners.registry import planner_spec
     from lmrace.core.report.figures import plot_speed_path
-    from lmrace.core.results import write_raceline
+    from lmrace.core.results import run_document, write_raceline, write_run_yaml
+    from lmrace.core.runs import prepare_folder
     from lmrace.core.trajopt import TrajoptError, compute_raceline
 
     spec = planner_spec(PLANNER)
     cfg = resolve_config(spec, config, set_ or [])
     params = cfg.planner.raceline_params()  # type: ignore[attr-defined]
     circuit = load_circuit(map_name, maps_dir)
+    out_dir = out or default_results_dir("raceline", circuit.name)
+    prepare_folder(out_dir, folder_mode(force, False), "", 0)
     try:
         line = compute_raceline(circuit.track, params)
     except TrajoptError as exc:
         raise RacelineFailedError(f"no raceline on '{circuit.name}': {exc}") from None
-    out_dir = check_out_dir(out or default_results_dir("raceline", circuit.name))
     stem = "".join(c if c.isalnum() else "_" for c in circuit.name)
     mu = params.speed.mu
     title = (
@@ -88,6 +100,11 @@ def raceline(
         out_dir / f"{stem}_raceline.png",
         title=f"{circuit.name} raceline, mu {mu:g}: {line.lap_time:.2f} s",
     )
+    write_run_yaml(
+        out_dir,
+        run_document("raceline", cfg, sys.argv, planner=PLANNER, map=circuit.name,
+                     planned_lap_s=round(line.lap_time, 6), length_m=round(line.length, 6)),
+    )  # fmt: skip
     res = line.result
     table = Table(title=f"raceline of {circuit.name}")
     table.add_column("quantity")

@@ -43,6 +43,38 @@ class ConfigError(LmraceError):
     """A configuration file or override is invalid (unknown key, wrong type, bad value)."""
 
 
+Range = tuple[float | None, float | None]
+"""Closed interval [low, high] a parameter must lie in (None: unbounded on that side)."""
+MAGNITUDE_LIMIT = 1e6
+"""Any number a configuration gives, without a range of its own, must be within +-this: a
+value beyond it is a typing slip, never a physical setting."""
+
+
+def check_ranges(obj: Any, prefix: str = "") -> None:
+    """Check every numeric field of the dataclass ``obj`` against the ``RANGES`` of its class
+    and its bases (``{field: (low, high)}``) or, without one, ±:data:`MAGNITUDE_LIMIT`.
+
+    Raises:
+        ConfigError: naming the first field out of range, its value and the range.
+    """
+    ranges: dict[str, Range] = {}
+    for cls in reversed(type(obj).__mro__):  # a subclass's range replaces its base's
+        ranges.update(cls.__dict__.get("RANGES", {}))
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        dotted = f"{prefix}.{f.name}" if prefix else f.name
+        if dataclasses.is_dataclass(value):
+            check_ranges(value, dotted)
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        low, high = ranges.get(f.name, (-MAGNITUDE_LIMIT, MAGNITUDE_LIMIT))
+        if (low is not None and value < low) or (high is not None and value > high):
+            lo = "-inf" if low is None else f"{low:g}"
+            hi = "inf" if high is None else f"{high:g}"
+            raise ConfigError(f"{dotted}: {value!r} is outside the sensible range [{lo}, {hi}]")
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """The simulated F1TENTH car: single-track dynamic model, actuators and body.
@@ -95,6 +127,17 @@ class VehicleParams:
     steer_deadband: float = 1e-4
     """Steering error below which the bang-bang steering controller holds (rad)."""
 
+    RANGES: typing.ClassVar[dict[str, Range]] = {
+        "mu": (0.01, 3.0), "C_Sf": (0.01, 100.0), "C_Sr": (0.01, 100.0), "lf": (0.01, 2.0),
+        "lr": (0.01, 2.0), "h": (0.0, 1.0), "m": (0.1, 100.0), "I_z": (1e-4, 10.0),
+        "s_min": (-1.5, 0.0), "s_max": (0.0, 1.5), "sv_min": (-100.0, 0.0),
+        "sv_max": (0.0, 100.0), "v_switch": (0.01, 100.0), "a_max": (0.01, 100.0),
+        "v_min": (-100.0, 0.0), "v_max": (0.01, 100.0), "length": (0.01, 10.0),
+        "width": (0.01, 10.0), "g": (0.1, 100.0), "kinematic_speed": (0.0, 10.0),
+        "steer_delay_steps": (0, 100), "steer_deadband": (0.0, 0.1),
+    }  # fmt: skip
+    """Sensible ranges: a 1:10 car, and anything a bigger model car could be."""
+
     def __post_init__(self) -> None:
         positive = ("C_Sf", "C_Sr", "lf", "lr", "m", "I_z", "s_max", "sv_max", "a_max",
                     "v_max", "length", "width", "g")  # fmt: skip
@@ -141,6 +184,16 @@ class SimConfig:
     min_lap_fraction: float = 0.5
     """Fraction of the lap that must be covered before crossing the start counts (-)."""
 
+    RANGES: typing.ClassVar[dict[str, Range]] = {
+        "dt": (1e-4, 0.05),
+        "substeps": (1, 100),
+        "time_limit": (0.01, MAX_TIME_LIMIT),
+        "edge_points": (0, 100),
+        "seed": (0, 2**32 - 1),
+        "min_lap_fraction": (0.01, 0.99),
+    }
+    """Sensible ranges: the single-track model needs dt <= 0.05 s to stay stable."""
+
     def __post_init__(self) -> None:
         problems = []
         if not self.dt > 0:
@@ -173,6 +226,14 @@ class LidarConfig:
     """Range reported when no wall is hit (m)."""
     noise_std: float = 0.01
     """Standard deviation of the additive Gaussian range noise (m)."""
+
+    RANGES: typing.ClassVar[dict[str, Range]] = {
+        "num_beams": (1, 10_000),
+        "fov": (0.0, 2.0 * math.pi),
+        "max_range": (0.1, 200.0),
+        "noise_std": (0.0, 1.0),
+    }
+    """Sensible ranges: real 2D LiDARs have at most a few thousand beams a scan."""
 
     def angles(self) -> typing.Any:
         """Nominal beam angles relative to the heading, shape (num_beams,), rad.
@@ -297,6 +358,7 @@ def from_dict(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
         obj = cls(**kwargs)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{prefix or cls.__name__}: {exc}") from None
+    check_ranges(obj, prefix)
     return obj
 
 
@@ -315,9 +377,11 @@ def merge(obj: Any, data: dict[str, Any], prefix: str = "") -> Any:
         else:
             changes[key] = _coerce(value, hints[key], dotted)
     try:
-        return dataclasses.replace(obj, **changes)
+        new = dataclasses.replace(obj, **changes)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{prefix or type(obj).__name__}: {exc}") from None
+    check_ranges(new, prefix)
+    return new
 
 
 def read_yaml(path: Path) -> dict[str, Any]:

@@ -26,9 +26,19 @@ import numpy as np
 from lmrace.core.config import ConfigError, RunConfig, load_run_config, read_yaml
 from lmrace.core.planners.base import PlannerSpec, build_planner
 from lmrace.core.planners.registry import planner_spec
-from lmrace.core.results import RaceResult, write_race
+from lmrace.core.results import RaceResult, lap_row
+from lmrace.core.runs import (
+    FolderMode,
+    LapFigure,
+    RunWriter,
+    prepare_folder,
+    run_fingerprint,
+    source_version,
+    write_race,
+)
 from lmrace.core.simulator import LapLog, Simulator, noise_generators, start_positions
 from lmrace.core.timing import NULL_TIMERS, Timers
+from lmrace.errors import LmraceError
 
 if TYPE_CHECKING:
     from lmrace.core.maps import Circuit
@@ -83,6 +93,7 @@ def run_race(
     on_step: Callable[[int, float], None] | None = None,
     on_lap: Callable[[LapLog], None] | None = None,
     snapshots: bool = False,
+    first_lap: int = 0,
 ) -> RaceResult:
     """Race ``laps`` laps of the planner ``spec`` on ``circuit``.
 
@@ -96,19 +107,25 @@ def run_race(
         on_step: called with (lap index, simulated time) after every planner step.
         on_lap: called with each finished lap's log, in order (to write lap by lap).
         snapshots: keep the planner's ``snapshot()`` of every step of lap 0 (figures).
+        first_lap: race only laps ``first_lap`` to ``laps - 1`` (a resumed run): their
+            starts and noise are those of a whole run, and the planner is reset before
+            every lap, so they are the laps a whole run would race.
     """
-    if laps < 1:
-        raise ValueError("laps must be >= 1")
+    if laps < 1 or not 0 <= first_lap <= laps:
+        raise ValueError("laps must be >= 1 and first_lap in [0, laps]")
     timers = Timers() if timers is None else timers
+    seed = config.simulator.seed
+    starts = start_positions(seed, laps, circuit.track.length)
+    check_starts(circuit, config, starts)
     sim = Simulator(circuit.track, circuit.grid, config, sim_timers)
     planner = build_planner(
         spec, config, track=circuit.track, grid=circuit.grid, timers=timers
     )
-    seed = config.simulator.seed
-    starts = start_positions(seed, laps, circuit.track.length)
     rngs = noise_generators(seed, laps)
     logs = []
     for lap, (s0, rng) in enumerate(zip(starts, rngs, strict=True)):
+        if lap < first_lap:
+            continue
         callback = None if on_step is None else (lambda t, lap=lap: on_step(lap, t))
         log = sim.run_lap(
             planner,
@@ -123,6 +140,125 @@ def run_race(
         if on_lap is not None:
             on_lap(log)
     return RaceResult(spec.name, circuit.name, config, starts, logs)
+
+
+class RaceInterrupted(KeyboardInterrupt):
+    """A race stopped by an interrupt after its folder was closed as ``interrupted``.
+
+    Attributes:
+        folder: the run folder.
+        laps_done: the finished laps it holds.
+    """
+
+    def __init__(self, folder: Path, laps_done: int) -> None:
+        super().__init__(f"kept {laps_done} finished lap(s) in {folder}")
+        self.folder = folder
+        self.laps_done = laps_done
+
+
+class StartInWallError(LmraceError):
+    """A lap would start with the car's body in a wall or off the map."""
+
+
+def check_starts(circuit: Circuit, config: RunConfig, starts: np.ndarray) -> None:
+    """Refuse starts whose centre-line pose puts the car's body in a wall.
+
+    Raises:
+        StartInWallError: naming the first such lap and its arc length.
+    """
+    from lmrace.core.collision import CollisionChecker
+
+    v, sim = config.vehicle, config.simulator
+    checker = CollisionChecker(circuit.grid, v.length, v.width, sim.edge_points)
+    for lap, s0 in enumerate(starts):
+        if checker.check(circuit.track.pose_at(float(s0))):
+            raise StartInWallError(
+                f"{circuit.name}: lap {lap} would start inside a wall (centre line at "
+                f"s = {float(s0):.2f} m); the centre line must run through free space"
+            )
+
+
+@dataclass
+class RaceOutcome:
+    """A race written into a run folder (:func:`race_into`).
+
+    Attributes:
+        folder: the run folder.
+        result: the laps raced by this call (a resume's kept laps are on disk only).
+        kept: laps kept from an earlier identical run.
+        rows: every lap's ``laps.csv`` row, kept and new, in lap order.
+        interrupted: the race was stopped (Ctrl-C, SIGTERM) and closed as ``interrupted``.
+    """
+
+    folder: Path
+    result: RaceResult
+    kept: int
+    rows: list[dict[str, object]]
+    interrupted: bool = False
+
+    @property
+    def unfinished_laps(self) -> list[tuple[int, str]]:
+        """(lap, status) of every lap that did not complete."""
+        return [(int(r["lap"]), str(r["status"])) for r in self.rows if r["status"] != "complete"]
+
+
+def race_into(
+    folder: Path,
+    circuit: Circuit,
+    spec: PlannerSpec,
+    config: RunConfig,
+    laps: int,
+    mode: FolderMode = "new",
+    kind: str = "race",
+    command: Sequence[str] = (),
+    lap_figure: LapFigure | None = None,
+    after: Callable[[RaceResult], None] | None = None,
+    **race_options: Any,
+) -> RaceOutcome:
+    """Race into a run folder lap by lap (:mod:`lmrace.core.runs`), interruptibly.
+
+    The folder is prepared (``mode``: new, force, resume) and the starts are checked before
+    any lap; every finished lap is on disk before the next begins; ``after`` (final figures)
+    runs before the folder is closed as ``complete``. On KeyboardInterrupt the folder is
+    closed as ``interrupted`` holding exactly the finished laps, and
+    :class:`RaceInterrupted` (a KeyboardInterrupt) says how many.
+
+    Args:
+        race_options: passed to :func:`run_race` (timers, sim_timers, on_step, snapshots).
+    """
+    fingerprint = run_fingerprint(spec.name, circuit, config, source_version())
+    starts = start_positions(config.simulator.seed, laps, circuit.track.length)
+    check_starts(circuit, config, starts)
+    kept = prepare_folder(folder, mode, fingerprint, laps)
+    writer = RunWriter(
+        folder, spec.name, circuit.name, config, starts, fingerprint, kind=kind,
+        command=command, kept=kept, lap_figure=lap_figure, version=source_version(),
+    )  # fmt: skip
+    writer.start()
+    period = config.simulator.dt * config.simulator.substeps
+    rows: list[dict[str, object]] = [dict(r) for r in kept]
+
+    def on_lap(log: LapLog) -> None:
+        row = lap_row(spec.name, circuit.name, config.simulator.seed, period, log)
+        writer.add_lap(log, row)
+        rows.append(row)
+        if user_on_lap is not None:
+            user_on_lap(log)
+
+    user_on_lap = race_options.pop("on_lap", None)
+    result = RaceResult(spec.name, circuit.name, config, starts, [])
+    try:
+        if len(kept) < laps:
+            result = run_race(
+                circuit, spec, config, laps, first_lap=len(kept), on_lap=on_lap, **race_options
+            )
+        if after is not None:
+            after(result)
+    except KeyboardInterrupt:
+        writer.close("interrupted")
+        raise RaceInterrupted(Path(folder), writer.laps_done) from None
+    writer.close("complete")
+    return RaceOutcome(folder, result, len(kept), rows)
 
 
 def progress_and_speed(log: LapLog, length: float) -> tuple[np.ndarray, np.ndarray]:

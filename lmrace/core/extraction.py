@@ -547,10 +547,12 @@ def run_study(
     config: StudyConfig,
     figure_step: int | None = None,
     on_step: Callable[[str, int, float], None] | None = None,
+    on_map: Callable[[StudyResult], None] | None = None,
 ) -> StudyResult:
     """:func:`run_map` on every circuit, in order.
 
-    ``on_step`` is called with (map name, lap, simulated time) after every planner step.
+    ``on_step`` is called with (map name, lap, simulated time) after every planner step,
+    ``on_map`` with the study so far after every map (to write what is finished).
     """
     result = StudyResult(config=config)
     for circuit in circuits:
@@ -558,6 +560,8 @@ def run_study(
         if on_step is not None:
             callback = lambda lap, t, name=circuit.name: on_step(name, lap, t)  # noqa: E731
         result.maps.append(run_map(circuit, config, figure_step, callback))
+        if on_map is not None:
+            on_map(result)
     return result
 
 

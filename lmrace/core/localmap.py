@@ -144,6 +144,18 @@ class LocalMapParams:
     centre_spacing: float = 0.4
     """Nominal spacing of the output centre line (m)."""
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "max_range": (0.1, 200.0), "max_range_margin": (0.0, 10.0), "min_range": (0.0, 10.0),
+        "rear_limit": (-50.0, 0.0), "rear_lateral_limit": (0.0, 50.0),
+        "split_distance": (0.01, 50.0), "min_segment_points": (1, 10_000),
+        "segment_rear_limit": (-50.0, 0.0), "boundary_spacing": (0.01, 10.0),
+        "arclength_window": (1, 1000), "arclength_raw_step": (0.0, 10.0),
+        "boundary_smoothing_passes": (0, 100), "w_max": (0.1, 50.0),
+        "track_width": (0.1, 50.0), "min_projection_points": (1, 10_000),
+        "centre_spacing": (0.01, 10.0),
+    }  # fmt: skip
+    """Sensible ranges (checked by the configuration loader)."""
+
     def __post_init__(self) -> None:
         positive = (
             "split_distance",

@@ -37,7 +37,7 @@ import yaml
 from lmrace import __version__
 from lmrace.core.config import RunConfig
 from lmrace.core.io import write_text_atomic
-from lmrace.core.simulator import T_SPEED_CMD, T_STEER_CMD, T_V, T_YAW_RATE, TRACE_COLUMNS, LapLog
+from lmrace.core.simulator import T_SPEED_CMD, T_STEER_CMD, T_V, T_YAW_RATE, LapLog
 from lmrace.core.timing import TIMING_COLUMNS
 from lmrace.errors import LmraceError
 
@@ -151,28 +151,37 @@ class RaceResult:
 
     def lap_rows(self) -> list[dict[str, object]]:
         """One dict per lap: LAP_COLUMNS, METRIC_COLUMNS, COMPUTE_COLUMNS, counters."""
-        rows = []
-        for log in self.laps:
-            row: dict[str, object] = {
-                "planner": self.planner,
-                "map": self.map_name,
-                "lap": log.lap,
-                "seed": self.seed,
-                "start_s": round(log.start_s, DECIMALS),
-                "status": log.status,
-                "lap_time_s": round(log.lap_time, DECIMALS),
-                "progress_m": round(log.progress, DECIMALS),
-                "mean_speed": round(log.mean_speed, DECIMALS),
-                "max_speed": round(log.max_speed, DECIMALS),
-                "steps": log.steps,
-            }
-            for key, value in lap_metrics(log.trace, self.period).items():
-                row[key] = round(value, DECIMALS)
-            for key, value in compute_times(log.timings).items():
-                row[key] = round(value, DECIMALS)
-            row.update(log.stats)
-            rows.append(row)
-        return rows
+        return [
+            lap_row(self.planner, self.map_name, self.seed, self.period, log) for log in self.laps
+        ]
+
+
+def lap_row(
+    planner: str, map_name: str, seed: int, period: float, log: LapLog
+) -> dict[str, object]:
+    """The ``laps.csv`` row of one lap: LAP_COLUMNS, METRIC_COLUMNS, COMPUTE_COLUMNS, then
+    the planner's counters (rounded to :data:`DECIMALS`)."""
+    row: dict[str, object] = {
+        "planner": planner,
+        "map": map_name,
+        "lap": log.lap,
+        "seed": seed,
+        "start_s": round(log.start_s, DECIMALS),
+        "status": log.status,
+        "lap_time_s": round(log.lap_time, DECIMALS),
+        "progress_m": round(log.progress, DECIMALS),
+        "mean_speed": round(log.mean_speed, DECIMALS),
+        "max_speed": round(log.max_speed, DECIMALS),
+        "steps": log.steps,
+    }
+    for key, value in lap_metrics(log.trace, period).items():
+        row[key] = round(value, DECIMALS)
+    for key, value in compute_times(log.timings).items():
+        row[key] = round(value, DECIMALS)
+    for key, value in log.metrics.items():  # the planner's optional metrics() hook
+        row[key] = round(float(value), DECIMALS)
+    row.update(log.stats)
+    return row
 
 
 # --------------------------------------------------------------------------- writing
@@ -270,37 +279,6 @@ def write_run_yaml(out_dir: Path, doc: Mapping[str, Any]) -> Path:
     return write_text_atomic(Path(out_dir) / RUN_FILE, yaml.safe_dump(dict(doc), sort_keys=False))
 
 
-def write_race(
-    result: RaceResult,
-    out_dir: Path,
-    kind: str = "race",
-    command: Sequence[str] | None = None,
-    status: str = "complete",
-) -> list[Path]:
-    """Write ``run.yaml``, ``laps.csv`` and the traces of ``result``; return the paths."""
-    out_dir = Path(out_dir)
-    (out_dir / TRACES_DIR).mkdir(parents=True, exist_ok=True)
-    doc = run_document(
-        kind,
-        result.config,
-        command,
-        status,
-        planner=result.planner,
-        map=result.map_name,
-        laps=len(result.laps),
-        seed=result.seed,
-        start_s=[float(s) for s in result.starts],
-        **result.extra,
-    )
-    written = [write_run_yaml(out_dir, doc)]
-    text = dict_rows_text(result.lap_rows(), LAP_COLUMNS)
-    written.append(write_text_atomic(out_dir / LAPS_FILE, text))
-    for log in result.laps:
-        path = out_dir / TRACES_DIR / trace_name(result.planner, result.map_name, log.lap)
-        written.append(write_text_atomic(path, csv_text(TRACE_COLUMNS, log.trace.tolist())))
-    return written
-
-
 def timing_text(rows: Sequence[Mapping[str, object]]) -> str:
     """``timing.csv`` text: TIMING_COLUMNS, microseconds with 3 decimals."""
     lines = [",".join(TIMING_COLUMNS)]
@@ -331,15 +309,16 @@ def file_stem(name: str) -> str:
 def write_study(
     result: StudyResult,
     out_dir: Path,
-    figures: bool = True,
+    figures: bool | Sequence[str] = True,
     command: Sequence[str] | None = None,
+    status: str = "complete",
 ) -> list[Path]:
     """Write a local-map study (``lmrace extract``) under ``out_dir``; return the paths.
 
     Files: ``run.yaml`` (kind ``extract``), ``localmap_steps.csv`` (one row a scan),
     ``localmap_stats.csv`` and ``.md`` (Table I), ``timing.csv`` (the extraction: all maps,
-    then per map) and, with ``figures``, ``length_vs_curvature_<map>.png`` and
-    ``extraction_<map>.png``.
+    then per map) and, with ``figures`` (True, or the names of the maps to draw),
+    ``length_vs_curvature_<map>.png`` and ``extraction_<map>.png``.
     """
     from lmrace.core import extraction as ex
     from lmrace.core.report.localmap_tables import stats_markdown
@@ -367,6 +346,7 @@ def write_study(
         "extract",
         cfg.run,
         command,
+        status,
         planner=cfg.driver,
         maps=[m.name for m in result.maps],
         laps=cfg.laps,
@@ -391,6 +371,8 @@ def write_study(
         from lmrace.core.report.localmap_figures import plot_extraction, plot_length_vs_curvature
 
         for study in result.maps:
+            if figures is not True and study.name not in figures:
+                continue
             stem = file_stem(study.name)
             written.append(
                 plot_length_vs_curvature(study, out_dir / f"length_vs_curvature_{stem}.png")

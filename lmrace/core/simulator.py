@@ -124,6 +124,8 @@ class LapLog:
             ``planner_total`` and the planner's own sections ("perception", "planning").
         snapshots: the planner's ``snapshot()`` after every step, when asked for (figures
             of the plans it really made), else empty.
+        metrics: the planner's per-lap float metrics, for planners with an optional
+            ``metrics() -> dict[str, float]`` (e.g. the localisation error), else empty.
     """
 
     lap: int
@@ -135,6 +137,7 @@ class LapLog:
     stats: dict[str, int] = field(default_factory=dict)
     timings: dict[str, np.ndarray] = field(default_factory=dict)
     snapshots: list[object] = field(default_factory=list)
+    metrics: dict[str, float] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -386,6 +389,7 @@ class Simulator:
                 break
             obs = step.obs
         status: LapStatus = step.status  # type: ignore[assignment]
+        metrics = getattr(planner, "metrics", None)
         progress = self.track.length if status == "complete" else max(self._covered, 0.0)
         return LapLog(
             lap=lap,
@@ -395,6 +399,7 @@ class Simulator:
             progress=float(progress),
             trace=trace[:k].copy(),
             stats=dict(planner.stats()),
+            metrics=dict(metrics()) if callable(metrics) else {},
             timings=timers.since(mark) if timers.enabled else {},
             snapshots=kept,
         )

@@ -43,6 +43,7 @@ The passes are sequential; they are compiled with numba (``cache=True``).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
@@ -68,6 +69,15 @@ class SpeedLimits:
     """Motor acceleration limit, not scaled by μ (m/s²)."""
     v_max: float = 8.0
     """Speed cap (m/s)."""
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "mu": (0.05, 2.0),
+        "ax_max": (0.1, 50.0),
+        "ay_max": (0.1, 50.0),
+        "a_machine": (0.1, 50.0),
+        "v_max": (0.1, 30.0),
+    }
+    """Sensible ranges (checked by the configuration loader)."""
 
     def speed_params(self, **extra: float) -> SpeedParams:
         """These limits as :class:`SpeedParams` (``extra``: exponent, drag_coeff, mass)."""

@@ -1,9 +1,9 @@
 """Reading and writing a track's files: the centre-line CSV, and loading a whole track.
 
 Centre-line CSV (:func:`read_centerline`): comma-separated, ``#`` comment lines allowed,
-columns ``x, y, w_right, w_left`` in metres (also TUM's ``x, y, w_total`` and
-``x, y, z, w_right, w_left``). The loop is implicitly closed. :func:`write_centerline`
-writes the 4-column form.
+columns ``x, y, w_right, w_left`` in metres, or just ``x, y``: the widths are then measured
+on the track's map (:func:`measure_widths`). The loop is implicitly closed.
+:func:`write_centerline` writes the 4-column form.
 
 :func:`load_track` reads a :class:`~lmrace.core.maps.layouts.TrackSource`'s centre line,
 :func:`load_circuit` also its occupancy grid (:func:`lmrace.core.grid.load_map_yaml`).
@@ -28,12 +28,10 @@ CSV_DELIMITER = ","
 CSV_COMMENT = "#"
 MIN_CENTERLINE_POINTS = 4
 """Fewest centre-line points a track may have."""
-COLUMNS_TOTAL_WIDTH = 3
-"""TUM's ``x, y, w_total`` (split half to each side)."""
+COLUMNS_POINTS = 2
+"""``x, y``: the widths are measured on the map."""
 COLUMNS_STANDARD = 4
 """``x, y, w_right, w_left``."""
-COLUMNS_WITH_Z = 5
-"""TUM's ``x, y, z, w_right, w_left`` (z dropped)."""
 CENTERLINE_FORMAT = "%.6f"
 """Number format of written centre-line CSVs (micrometres)."""
 RACETRACKS_HEADER = "# x_m, y_m, w_tr_right_m, w_tr_left_m"
@@ -54,19 +52,19 @@ class Circuit:
     source: TrackSource
 
 
-def read_centerline(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+def read_centerline(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray | None]:
     """Read a centre-line CSV.
 
     Comma-separated, one point a line; empty lines and lines starting with ``#`` are
-    skipped. Columns: ``x, y, w_right, w_left`` (m); 3 columns ``x, y, w_total`` are split
-    half to each side, 5 columns ``x, y, z, w_right, w_left`` drop z. Every data line
+    skipped. Columns: ``x, y, w_right, w_left`` (m), or ``x, y`` alone. Every data line
     must have the column count of the first.
 
     Args:
         path: the CSV file.
 
     Returns:
-        ``(points, widths)``: (n, 2) x, y and (n, 2) [w_right, w_left], float64, metres.
+        ``(points, widths)``: (n, 2) x, y and (n, 2) [w_right, w_left], float64, metres;
+        ``widths`` is None for a 2-column file.
 
     Raises:
         TrackFormatError: the file is missing or unreadable; a line has another column
@@ -90,10 +88,10 @@ def read_centerline(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
             continue
         cells = [c.strip() for c in line.split(CSV_DELIMITER)]
         if not columns:
-            if len(cells) not in (COLUMNS_TOTAL_WIDTH, COLUMNS_STANDARD, COLUMNS_WITH_Z):
+            if len(cells) not in (COLUMNS_POINTS, COLUMNS_STANDARD):
                 raise TrackFormatError(
                     f"{path}, line {lineno}: expected 4 comma-separated columns "
-                    f"(x, y, w_right, w_left; or 3 or 5), found {len(cells)}"
+                    f"(x, y, w_right, w_left) or 2 (x, y), found {len(cells)}"
                 )
             columns = len(cells)
         elif len(cells) != columns:
@@ -115,9 +113,7 @@ def read_centerline(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
                 )
             values.append(value)
         rows.append(values)
-        if columns != COLUMNS_TOTAL_WIDTH and min(values[-2:]) < 0:
-            raise TrackFormatError(f"{path}, line {lineno}: negative track width")
-        if columns == COLUMNS_TOTAL_WIDTH and values[-1] < 0:
+        if columns == COLUMNS_STANDARD and min(values[-2:]) < 0:
             raise TrackFormatError(f"{path}, line {lineno}: negative track width")
     if len(rows) < MIN_CENTERLINE_POINTS:
         raise TrackFormatError(
@@ -126,11 +122,34 @@ def read_centerline(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarra
         )
     data = np.asarray(rows, dtype=np.float64)
     points = np.ascontiguousarray(data[:, :2])
-    if columns == COLUMNS_TOTAL_WIDTH:
-        widths = np.repeat(data[:, 2:3] / 2.0, 2, axis=1)
-    else:
-        widths = np.ascontiguousarray(data[:, -2:])
-    return points, widths
+    if columns == COLUMNS_POINTS:
+        return points, None
+    return points, np.ascontiguousarray(data[:, 2:4])
+
+
+def measure_widths(points: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
+    """[w_right, w_left] of a centre line, measured on its map.
+
+    From every point a ray is cast along the left normal and one along the right normal of
+    the centre line (its periodic spline); each width is the distance to the first
+    occupied cell (:func:`lmrace.core.lidar.cast_poses`, exact cell boundaries).
+
+    Args:
+        points: (n, 2) centre-line points (m).
+        grid: the track's occupancy grid.
+
+    Returns:
+        (n, 2) widths (m).
+    """
+    from lmrace.core.config import LidarConfig
+    from lmrace.core.lidar import ScanSimulator
+
+    heading = Track(points, np.ones_like(points)).heading
+    left = np.column_stack([points, heading + math.pi / 2.0])
+    right = np.column_stack([points, heading - math.pi / 2.0])
+    scanner = ScanSimulator(grid, LidarConfig(num_beams=1, fov=0.0, noise_std=0.0))
+    ranges = scanner.cast(np.vstack([right, left]))[:, 0]
+    return np.column_stack([ranges[: len(points)], ranges[len(points) :]])
 
 
 def write_centerline(
@@ -144,8 +163,13 @@ def write_centerline(
     return write_text_atomic(path, "\n".join(lines) + "\n")
 
 
-def load_track(source: TrackSource) -> Track:
-    """The :class:`Track` of ``source``'s centre line (no image is read).
+def load_track(source: TrackSource, grid: OccupancyGrid | None = None) -> Track:
+    """The :class:`Track` of ``source``'s centre line.
+
+    Args:
+        source: the track's files.
+        grid: its occupancy grid, if already loaded; read only when a 2-column centre line
+            needs its widths measured (:func:`measure_widths`).
 
     Raises:
         TrackFormatError: the centre line is malformed (see :func:`read_centerline`) or
@@ -153,6 +177,8 @@ def load_track(source: TrackSource) -> Track:
     """
     points, widths = read_centerline(source.centerline_path)
     try:
+        if widths is None:
+            widths = measure_widths(points, grid or load_map_yaml(source.yaml_path))
         return Track(points, widths, name=source.name)
     except ValueError as exc:
         raise TrackFormatError(f"{source.centerline_path}: {one_line(exc)}") from None
@@ -165,6 +191,6 @@ def load_circuit(source: TrackSource) -> Circuit:
         TrackFormatError: malformed centre line.
         lmrace.core.grid.MapFormatError: malformed YAML, missing or corrupt image.
     """
-    track = load_track(source)
     grid = load_map_yaml(source.yaml_path)
+    track = load_track(source, grid)
     return Circuit(name=source.name, track=track, grid=grid, source=source)

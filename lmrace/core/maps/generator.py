@@ -190,8 +190,17 @@ def _straightest(track: Track, s: np.ndarray) -> float:
     return float(s[start % len(s)])
 
 
+MAX_GRID_CELLS = 40_000_000
+"""Largest map a generated track may have (cells): ~40 MB of occupancy and ~300 MB while
+its distance field is computed, whatever length and resolution are asked for."""
+
+
 def _corridor_grid(track: Track, width: float, resolution: float) -> OccupancyGrid:
-    """Map image: free within width/2 of the centre line, occupied elsewhere."""
+    """Map image: free within width/2 of the centre line, occupied elsewhere.
+
+    Raises:
+        TrackGenerationError: the map would have more than :data:`MAX_GRID_CELLS` cells.
+    """
     from scipy.ndimage import distance_transform_edt
     from scipy.spatial import cKDTree
 
@@ -202,6 +211,11 @@ def _corridor_grid(track: Track, width: float, resolution: float) -> OccupancyGr
     low = np.round(low, ORIGIN_DECIMALS)
     high = dense.max(axis=0) + half + MAP_MARGIN
     cols, rows = (np.ceil((high - low) / resolution).astype(int)).tolist()
+    if rows * cols > MAX_GRID_CELLS:
+        raise TrackGenerationError(
+            f"the map would have {rows * cols:,} cells (at most {MAX_GRID_CELLS:,}): "
+            f"use a coarser resolution than {resolution:g} m or a shorter track"
+        )
     xs = low[0] + (np.arange(cols) + 0.5) * resolution
     ys = low[1] + (np.arange(rows) + 0.5) * resolution
     # Candidate cells: near a cell the centre line passes through (fast, O(cells)) ...

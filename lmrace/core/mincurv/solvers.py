@@ -134,12 +134,20 @@ def _solve_clarabel(
 
 
 def _osqp_status(res: object, name: str) -> str:
+    """The status of a finished OSQP solve, or the error it stands for.
+
+    OSQP catches Ctrl-C itself while it iterates (its own SIGINT handler, restored after
+    the solve) and returns "interrupted"; Python never sees the signal. That status is the
+    user's interrupt, not a solver failure, so it is raised as :class:`KeyboardInterrupt`.
+    """
     import osqp
 
     info = res.info  # type: ignore[attr-defined]
     val = info.status_val
     if val in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
         return str(info.status)
+    if val == osqp.SolverStatus.OSQP_SIGINT:
+        raise KeyboardInterrupt(f"{name}: interrupted")
     raise _status_error(str(info.status), name)
 
 

@@ -38,6 +38,12 @@ class CentrelinePPConfig(PlannerConfig):
     max_steer: float = 0.4
     """Steering command limit (rad)."""
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "speed": (0.0, 20.0), "lookahead_const": (0.05, 20.0), "lookahead_speed": (0.0, 5.0),
+        "wheelbase": (0.05, 5.0), "max_steer": (0.01, 1.5),
+    }  # fmt: skip
+    """Sensible ranges (checked by the configuration loader)."""
+
     def __post_init__(self) -> None:
         if self.speed < 0 or self.lookahead_const <= 0 or self.wheelbase <= 0:
             raise ValueError("speed must be >= 0, lookahead_const and wheelbase > 0")

@@ -146,6 +146,18 @@ class FTGConfig(PlannerConfig):
     wheelbase: float = 0.33
     """Wheelbase L of the continuous speed rule (m)."""
 
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "view_half_angle": (0.05, math.pi), "max_range": (0.5, 200.0),
+        "smoothing_beams": (1, 1000), "bubble_angle": (0.0, math.pi),
+        "bubble_radius": (0.0, 10.0), "obstacle_range": (0.0, 200.0),
+        "min_gap_angle": (0.0, math.pi), "best_point_window": (0.0, math.pi),
+        "max_steer": (0.01, 1.5), "steering_gain": (0.0, 10.0),
+        "corner_steer_angle": (0.0, 1.5), "fast_steer_angle": (0.0, 1.5),
+        "corner_speed": (0.0, 20.0), "straight_speed": (0.0, 20.0), "fast_speed": (0.0, 20.0),
+        "no_gap_speed": (0.0, 20.0), "lateral_accel": (0.0, 100.0), "wheelbase": (0.05, 5.0),
+    }  # fmt: skip
+    """Sensible ranges (checked by the configuration loader)."""
+
     def __post_init__(self) -> None:
         positive = ("view_half_angle", "max_range", "max_steer", "best_point_window")
         for name in positive:

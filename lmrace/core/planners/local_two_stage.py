@@ -127,6 +127,16 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
     """Chord window of the numerical curvature that feeds the speed profile (m)."""
     min_fallback_length: float = 1.0
     """Shortest remainder of the previous plan that may still be followed (m)."""
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {
+        "kappa_bound": (0.01, 10.0), "qp_ridge": (0.0, 100.0), "path_exclusion": (0.0, 5.0),
+        "end_kappa": (0.01, 10.0), "lookahead_const": (0.01, 20.0),
+        "lookahead_speed": (0.0, 5.0), "wheelbase": (0.05, 5.0), "max_steer": (0.01, 1.5),
+        "preview_const": (0.0, 20.0), "preview_speed": (0.0, 5.0), "anchor_gap": (0.0, 10.0),
+        "steer_cap_accel": (0.0, 100.0), "curvature_window": (0.1, 50.0),
+        "min_fallback_length": (0.0, 50.0),
+    }  # fmt: skip
+    """Sensible ranges (checked by the configuration loader)."""
     localmap: LocalMapParams = field(default_factory=LocalMapParams)
     """Parameters of the local-map extraction."""
 

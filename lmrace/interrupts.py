@@ -1,0 +1,53 @@
+"""Ctrl-C and SIGTERM for the command line: stop a run at once, reliably.
+
+:func:`install` makes SIGINT and SIGTERM record a stop request and raise
+KeyboardInterrupt. Where Python cannot let that exception through (inside a C callback of
+a compiled library, e.g. while numba loads its cache), it is dropped; the request is kept,
+so every command calls :func:`check_stop` after each planner step and around its figures,
+and the process exits 130 if a request is still pending at the end. The console script
+installs the handlers before it imports anything else (:mod:`lmrace.entry`). SIGINT is
+handled even when the process was started with it ignored (a background job of a script).
+
+Only the process entry point uses this module: the library (``lmrace.core``) never
+touches signals; it only lets KeyboardInterrupt through.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+_STOP = {"requested": False}
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    _STOP["requested"] = True
+    raise KeyboardInterrupt
+
+
+def _unraisable(hook):
+    def handle(info) -> None:
+        if issubclass(info.exc_type, KeyboardInterrupt):
+            _STOP["requested"] = True  # raised where Python cannot propagate it: checked later
+            return
+        hook(info)
+
+    return handle
+
+
+def install() -> None:
+    """Handle SIGINT and SIGTERM as the module docstring says."""
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    sys.unraisablehook = _unraisable(sys.unraisablehook)
+
+
+def stop_requested() -> bool:
+    """Whether SIGINT or SIGTERM arrived."""
+    return _STOP["requested"]
+
+
+def check_stop() -> None:
+    """Raise KeyboardInterrupt if SIGINT or SIGTERM arrived (a checkpoint)."""
+    if _STOP["requested"]:
+        raise KeyboardInterrupt
