@@ -67,11 +67,11 @@ def _root(
 
 
 def _register_commands() -> None:
-    from lmrace.cli import extract, race, raceline
+    from lmrace.cli import extract, race, raceline, report
     from lmrace.cli import maps as maps_cli
 
     app.add_typer(maps_cli.app, name="maps", help="Find, show, fetch and generate tracks.")
-    for module in (race, extract, raceline):
+    for module in (race, extract, raceline, report):
         module.register(app)
 
 

@@ -203,19 +203,12 @@ def track_folders(maps_dir: list[Path] | None, cache_dir: Path | None = None) ->
 def load_circuit(name: str, maps_dir: list[Path] | None):
     """Find and load a track the way every command does: by name on the search path
     (incl. $LMRACE_MAPS), or by the path of its map ``.yaml``."""
-    from lmrace.core.maps import find_track
-    from lmrace.core.maps import load_circuit as load
-    from lmrace.core.maps.layouts import RACETRACKS_MAP_SUFFIX, yaml_stem
+    from lmrace.core.maps import load, load_file
+    from lmrace.core.maps.layouts import yaml_stem
 
     path = Path(name).expanduser()
-    stem = yaml_stem(path.name)
-    if stem is not None and path.is_file():
-        if stem.endswith(RACETRACKS_MAP_SUFFIX):  # the racetracks layout: Name/Name_map.yaml
-            stem = stem[: -len(RACETRACKS_MAP_SUFFIX)]
-            folders = [path.parent.parent, path.parent]
-        else:
-            folders = [path.parent]
-        return load(find_track(stem, folders))
-    if stem is not None:
-        raise LmraceError(f"--map {name}: no such file")
-    return load(find_track(name, track_folders(maps_dir)))
+    if yaml_stem(path.name) is not None:
+        if not path.is_file():
+            raise LmraceError(f"--map {name}: no such file")
+        return load_file(path)
+    return load(name, track_folders(maps_dir))

@@ -61,10 +61,10 @@ def out_option(default: str) -> object:
     return typer.Option("--out", metavar="DIR", help=f"Output folder [default: {default}].")
 
 
-def _race_with_progress(folder, circuit, spec, config, laps, mode, **options):
-    """:func:`~lmrace.core.experiment.race_into` under a progress bar (one tick a lap);
-    an interrupt becomes :class:`Interrupted` saying what was kept."""
-    from lmrace.core.experiment import RaceInterrupted, race_into
+def _race_with_progress(folder, circuit, spec, config, laps, mode, profile=False, **options):
+    """:func:`~lmrace.core.experiment.race_into` (or ``profile_into``) under a progress
+    bar (one tick a lap); an interrupt becomes :class:`Interrupted` saying what was kept."""
+    from lmrace.core.experiment import RaceInterrupted, profile_into, race_into
 
     with progress_bar("laps") as progress:
         task = progress.add_task(f"{spec.name} on {circuit.name}", total=laps)
@@ -82,6 +82,11 @@ def _race_with_progress(folder, circuit, spec, config, laps, mode, **options):
             progress.update(task, completed=log.lap + 1)
 
         try:
+            if profile:
+                return profile_into(
+                    folder, circuit, spec, config, mode, sys.argv, on_step=on_step,
+                    on_lap=on_lap,
+                )  # fmt: skip
             return race_into(
                 folder, circuit, spec, config, laps, mode, on_step=on_step, on_lap=on_lap,
                 command=sys.argv, **options,
@@ -222,11 +227,15 @@ def _lap_figure(planner: str, circuit):
 
 
 def _plan_figure(result, circuit, out_dir: Path) -> None:
-    """``local_plans.png`` for a planner with plan snapshots (two plans of lap 0)."""
-    from lmrace.core.report.figures import plot_lap_plans
+    """``local_plans.npz`` and ``.png`` for a planner with plan snapshots (two plans it
+    made during lap 0)."""
+    from lmrace.core.report.figures import plan_panels, plot_local_plans, save_plan_panels
 
-    title = f"{result.planner} on {circuit.name}: local racing lines it planned"
-    plot_lap_plans(result.laps[0], out_dir / "local_plans.png", title=title)
+    panels = plan_panels(result.laps[0])
+    if panels:
+        save_plan_panels(panels, out_dir / "local_plans.npz")
+        title = f"{result.planner} on {circuit.name}: local racing lines it planned"
+        plot_local_plans(panels, out_dir / "local_plans.png", title=title)
 
 
 def _speed_comparison(result, spec, cfg, circuit, out_dir: Path) -> None:
@@ -268,19 +277,14 @@ def profile(
 
     from lmrace.core.experiment import resolve_config
     from lmrace.core.planners.registry import planner_spec
-    from lmrace.core.results import write_timing
-    from lmrace.core.timing import TIMING_COLUMNS, Timers
+    from lmrace.core.timing import TIMING_COLUMNS
 
     mode = folder_mode(force, False)
     spec = planner_spec(planner)
     cfg = resolve_config(spec, config, set_ or [], seed)
     circuit = load_circuit(map_name, maps_dir)
     out_dir = out or default_results_dir("profile", spec.name, circuit.name)
-    timers = Timers()
-    outcome = _race_with_progress(
-        out_dir, circuit, spec, cfg, 1, mode, kind="profile", timers=timers, sim_timers=timers,
-        after=lambda result: (check_stop(), write_timing(timers.summary(), out_dir)),
-    )  # fmt: skip
+    outcome, timers = _race_with_progress(out_dir, circuit, spec, cfg, 1, mode, profile=True)
     rows = timers.summary()
     table = Table(title=f"profile: {spec.name} on {circuit.name} (microseconds per call)")
     for c in TIMING_COLUMNS:

@@ -1,13 +1,12 @@
-"""Running experiments: one race (planner x track x laps), and grids of races.
+"""Running one experiment: a planner racing some laps on one track.
 
 * :func:`run_race` races one planner for some laps on one track and returns a
   :class:`~lmrace.core.results.RaceResult` (lap 0 from the track's start pose, later laps
   from random arc lengths shared by every planner with the same seed).
-* :class:`RunRequest` names one run of a grid (planner, track, laps, seed, overrides);
-  :func:`execute` runs one and writes its run folder; :func:`run_grid` runs many, in this
-  process or in ``jobs`` worker processes (joblib), each writing its own folder.
-* :func:`load_experiment` reads an experiment definition (``configs/experiments/*.yaml``)
-  into run requests.
+* :func:`race_into` does the same into a run folder, lap by lap, interruptibly and
+  resumably (:mod:`lmrace.core.runs`).
+
+Grids of runs (sweeps, the paper's evaluation) are :mod:`lmrace.core.sweep`.
 
 The planner's compute time is always measured (its ``perception``/``planning`` sections
 and the whole ``plan`` call); the simulator's own components only when ``sim_timers``
@@ -17,15 +16,14 @@ records (``lmrace profile``).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lmrace.core.config import ConfigError, RunConfig, load_run_config, read_yaml
+from lmrace.core.config import ConfigError, RunConfig, load_run_config
 from lmrace.core.planners.base import PlannerSpec, build_planner
-from lmrace.core.planners.registry import planner_spec
 from lmrace.core.results import RaceResult, lap_row
 from lmrace.core.runs import (
     FolderMode,
@@ -34,7 +32,6 @@ from lmrace.core.runs import (
     prepare_folder,
     run_fingerprint,
     source_version,
-    write_race,
 )
 from lmrace.core.simulator import LapLog, Simulator, noise_generators, start_positions
 from lmrace.core.timing import NULL_TIMERS, Timers
@@ -233,6 +230,7 @@ def race_into(
     writer = RunWriter(
         folder, spec.name, circuit.name, config, starts, fingerprint, kind=kind,
         command=command, kept=kept, lap_figure=lap_figure, version=source_version(),
+        extra={"track_yaml": str(circuit.source.yaml_path)},
     )  # fmt: skip
     writer.start()
     period = config.simulator.dt * config.simulator.substeps
@@ -269,168 +267,29 @@ def progress_and_speed(log: LapLog, length: float) -> tuple[np.ndarray, np.ndarr
     return s - s[0], log.trace[:, T_V]
 
 
-# --------------------------------------------------------------------------- grids
+def profile_into(
+    folder: Path,
+    circuit: Circuit,
+    spec: PlannerSpec,
+    config: RunConfig,
+    mode: FolderMode = "new",
+    command: Sequence[str] = (),
+    **race_options: Any,
+) -> tuple[RaceOutcome, Timers]:
+    """One lap with every component timed (``lmrace profile``): the run folder of
+    :func:`race_into` (kind ``profile``) plus ``timing.csv``. With ``mode="reuse"`` an
+    identical finished profile is kept, timings included.
 
-
-@dataclass(frozen=True)
-class RunRequest:
-    """One run of a grid.
-
-    Attributes:
-        planner: registry name.
-        map: track name (found on the search path given to :func:`execute`).
-        laps: laps to race.
-        seed: run seed.
-        overrides: ``section.key=value`` strings.
-        config_file: optional YAML configuration applied before the overrides.
-        tag: the run folder's name (default: planner, map, overrides and seed).
+    Returns:
+        (the outcome, the timers of this call: empty when the profile was reused).
     """
+    from lmrace.core.results import write_timing
 
-    planner: str
-    map: str
-    laps: int = 5
-    seed: int = 12345
-    overrides: tuple[str, ...] = ()
-    config_file: str | None = None
-    tag: str = ""
-
-    def folder_name(self) -> str:
-        """The run folder's name."""
-        if self.tag:
-            return self.tag
-        parts = [self.planner, self.map, *(o.replace("planner.", "") for o in self.overrides)]
-        parts.append(f"seed{self.seed}")
-        return "_".join("".join(c if c.isalnum() or c in "-." else "-" for c in p) for p in parts)
-
-
-@dataclass(frozen=True)
-class RunRecord:
-    """What a finished grid run returns: where its folder is and a one-line summary."""
-
-    request: RunRequest
-    folder: Path
-    completed: int
-    laps: int
-    mean_lap_time: float
-    error: str = ""
-
-
-@dataclass
-class Experiment:
-    """An experiment definition: the grid of runs and where its parameters come from."""
-
-    name: str
-    requests: list[RunRequest] = field(default_factory=list)
-    description: str = ""
-
-
-def execute(
-    request: RunRequest,
-    track_folders: Sequence[str | Path],
-    out_root: Path,
-    command: Sequence[str] | None = None,
-) -> RunRecord:
-    """Run one request and write its run folder under ``out_root``."""
-    from lmrace.core.maps import find_track, load_circuit
-
-    circuit = load_circuit(find_track(request.map, [Path(p) for p in track_folders]))
-    spec = planner_spec(request.planner)
-    config_file = Path(request.config_file) if request.config_file else None
-    cfg = resolve_config(spec, config_file, request.overrides, request.seed)
-    result = run_race(circuit, spec, cfg, request.laps)
-    folder = Path(out_root) / request.folder_name()
-    write_race(result, folder, command=command)
-    done = [log.lap_time for log in result.laps if log.status == "complete"]
-    mean = float(np.mean(done)) if done else float("nan")
-    return RunRecord(request, folder, len(done), len(result.laps), mean)
-
-
-def run_grid(
-    requests: Sequence[RunRequest],
-    track_folders: Sequence[str | Path],
-    out_root: Path,
-    jobs: int = 1,
-    on_done: Callable[[RunRecord], None] | None = None,
-    command: Sequence[str] | None = None,
-) -> list[RunRecord]:
-    """Run every request; ``jobs`` > 1 uses that many joblib worker processes.
-
-    Records are returned in the order of ``requests``; ``on_done`` is called as each one
-    finishes (in completion order with workers).
-    """
-    folders = [str(p) for p in track_folders]
-    if jobs <= 1:
-        records = []
-        for request in requests:
-            record = execute(request, folders, out_root, command)
-            if on_done is not None:
-                on_done(record)
-            records.append(record)
-        return records
-    from joblib import Parallel, delayed
-
-    parallel = Parallel(n_jobs=jobs, return_as="generator_unordered")
-    tasks = (delayed(_indexed)(i, r, folders, out_root, command) for i, r in enumerate(requests))
-    indexed = parallel(tasks)
-    out: list[RunRecord | None] = [None] * len(requests)
-    for i, record in indexed:
-        out[i] = record
-        if on_done is not None:
-            on_done(record)
-    return [r for r in out if r is not None]
-
-
-def _indexed(
-    i: int, request: RunRequest, folders: list[str], out_root: Path, command: Any
-) -> tuple[int, RunRecord]:
-    return i, execute(request, folders, out_root, command)
-
-
-def load_experiment(path: Path) -> Experiment:
-    """Read an experiment definition::
-
-        description: the paper's Table II
-        config: ../paper.yaml          # optional, relative to this file
-        maps: [aut, esp, gbr]
-        laps: 5
-        seeds: [12345]
-        runs:
-          - planner: local-two-stage
-            set: [planner.mu=0.6]
-          - planner: ftg
-
-    Every run is raced on every map with every seed.
-
-    Raises:
-        ConfigError: a missing or malformed entry.
-    """
-    path = Path(path)
-    doc = read_yaml(path)
-    name = path.stem
-    try:
-        maps = [str(m) for m in doc["maps"]]
-        runs = list(doc["runs"])
-    except (KeyError, TypeError):
-        raise ConfigError(f"{path}: an experiment needs 'maps' and 'runs' lists") from None
-    laps = int(doc.get("laps", 5))
-    seeds = [int(s) for s in doc.get("seeds", [12345])]
-    config = doc.get("config")
-    config_file = str((path.parent / config).resolve()) if config else None
-    requests = []
-    for entry in runs:
-        if not isinstance(entry, dict) or "planner" not in entry:
-            raise ConfigError(f"{path}: every run needs a 'planner'")
-        sets = tuple(str(s) for s in entry.get("set", []))
-        for map_name in maps:
-            for seed in seeds:
-                requests.append(
-                    RunRequest(
-                        planner=str(entry["planner"]),
-                        map=map_name,
-                        laps=int(entry.get("laps", laps)),
-                        seed=seed,
-                        overrides=sets,
-                        config_file=config_file,
-                    )
-                )
-    return Experiment(name=name, requests=requests, description=str(doc.get("description", "")))
+    timers = Timers()
+    outcome = race_into(
+        folder, circuit, spec, config, 1, mode, kind="profile", command=command,
+        timers=timers, sim_timers=timers,
+        after=lambda result: write_timing(timers.summary(), folder) if result.laps else None,
+        **race_options,
+    )  # fmt: skip
+    return outcome, timers

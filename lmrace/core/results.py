@@ -312,6 +312,7 @@ def write_study(
     figures: bool | Sequence[str] = True,
     command: Sequence[str] | None = None,
     status: str = "complete",
+    fingerprint: str = "",
 ) -> list[Path]:
     """Write a local-map study (``lmrace extract``) under ``out_dir``; return the paths.
 
@@ -354,6 +355,7 @@ def write_study(
         localmap=dataclasses.asdict(cfg.localmap),
         min_map_length_m=ex.MIN_MAP_LENGTH,
         per_map=per_map,
+        fingerprint=fingerprint,
     )
     written = [write_run_yaml(out_dir, doc)]
     rows = [row for study in result.maps for row in study.step_rows()]

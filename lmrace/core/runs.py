@@ -57,7 +57,7 @@ from lmrace.errors import LmraceError
 if TYPE_CHECKING:
     from lmrace.core.maps import Circuit
 
-FolderMode = Literal["new", "force", "resume"]
+FolderMode = Literal["new", "force", "resume", "reuse"]
 PROBE_NAME = ".lmrace-write-test"
 """File written and removed to test that a folder accepts files."""
 RUN_ARTEFACTS = (RUN_FILE, LAPS_FILE, TRACES_DIR, "timing.csv")
@@ -174,7 +174,8 @@ def prepare_folder(
     Args:
         folder: the output folder.
         mode: ``new`` (it must not exist or be empty), ``force`` (an earlier lmrace run's
-            files are removed), ``resume`` (an identical earlier run's finished laps kept).
+            files are removed), ``resume`` (an identical earlier run's finished laps kept),
+            ``reuse`` (``resume`` for an identical run, ``force`` for another: grids).
         fingerprint: the new run's :func:`run_fingerprint`.
         laps: laps the new run asks for (a resume keeps at most that many).
 
@@ -196,6 +197,8 @@ def prepare_folder(
             )
         if meta is None:
             raise RunFolderError(f"--out {folder}: holds files that are not an lmrace run")
+        if mode == "reuse":
+            mode = "resume" if meta.get("fingerprint") == fingerprint else "force"
         if mode == "force":
             _remove_run(folder)
         else:
@@ -313,7 +316,7 @@ def write_race(
     (folder / TRACES_DIR).mkdir(parents=True, exist_ok=True)
     writer = RunWriter(
         folder, result.planner, result.map_name, result.config, result.starts, fingerprint,
-        kind=kind, command=command or (), extra=dict(result.extra),
+        kind=kind, command=command or (), extra=dict(result.extra), version=source_version(),
     )  # fmt: skip
     for log, row in zip(result.laps, result.lap_rows(), strict=True):
         writer.add_lap(log, row)

@@ -30,6 +30,7 @@ from lmrace.core.maps.discovery import (
     find_track,
     list_tracks,
     load,
+    load_file,
     search_path,
 )
 from lmrace.core.maps.download import DEFAULT_TIMEOUT, FetchError, fetch, sha256_of
@@ -83,6 +84,7 @@ __all__ = [
     "generate_track",
     "list_tracks",
     "load",
+    "load_file",
     "load_catalogue",
     "load_circuit",
     "load_track",

@@ -227,6 +227,22 @@ def load(name: str, folders: Sequence[str | os.PathLike[str]]) -> Circuit:
     return load_circuit(find_track(name, folders))
 
 
+def load_file(path: str | os.PathLike[str]) -> Circuit:
+    """Open the track whose map YAML is ``path`` (either layout: ``NAME.yaml`` beside
+    ``NAME_centerline.csv``, or the racetracks ``Name/Name_map.yaml``).
+
+    Raises:
+        UnknownTrackError: ``path`` is not a map YAML file of a track.
+    """
+    path = Path(path).expanduser()
+    stem = yaml_stem(path.name)
+    if stem is None or not path.is_file():
+        raise UnknownTrackError(f"{path}: not a track's map .yaml file")
+    if stem.endswith(RACETRACKS_MAP_SUFFIX):  # the racetracks layout: Name/Name_map.yaml
+        return load(stem[: -len(RACETRACKS_MAP_SUFFIX)], [path.parent.parent, path.parent])
+    return load(stem, [path.parent])
+
+
 @dataclass(frozen=True)
 class TrackListing:
     """One row of ``lmrace maps list``.

@@ -27,11 +27,12 @@ def _pyplot():
     return plt
 
 
-def _save(fig, out: Path) -> Path:
-    """Lay out, write atomically and close a figure."""
+def _save(fig, out: Path, tight: bool = True) -> Path:
+    """Lay out (unless ``tight`` is False), write atomically and close a figure."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     try:
         return save_figure_atomic(fig, Path(out), dpi=FIGURE_DPI)
     finally:
@@ -100,9 +101,10 @@ def plot_local_plans(panels: list[dict], out: Path, title: str = "") -> Path:
     """Local racing lines in the vehicle frame, one panel each (the paper's local racelines).
 
     Args:
-        panels: dicts with ``plan`` (a LocalPlan of ``local-two-stage``), ``label`` (str).
-            Each panel shows both local boundaries, the local centre line, the planned path
-            coloured by its speed profile and the car's pose (purple arrow at the origin).
+        panels: :func:`plan_panels` dicts (``left``, ``right``, ``centre``, ``path``,
+            ``speeds``, ``source``, ``planned_time``, ``label``). Each panel shows both local
+            boundaries, the local centre line, the planned path coloured by its speed
+            profile and the car's pose (purple arrow at the origin).
         out: destination PNG.
         title: figure title.
     """
@@ -111,27 +113,19 @@ def plot_local_plans(panels: list[dict], out: Path, title: str = "") -> Path:
 
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5.5), squeeze=False)
     for ax, panel in zip(axes[0], panels, strict=True):
-        plan = panel["plan"]
-        lm = plan.local_map
-        for wall, name in (
-            (lm.left_boundary, "left boundary"),
-            (lm.right_boundary, "right boundary"),
-        ):
+        for key, name in (("left", "left boundary"), ("right", "right boundary")):
+            wall = np.asarray(panel[key])
             if len(wall):
                 ax.plot(-wall[:, 1], wall[:, 0], "-", color="0.3", lw=1.2, label=name)
-        if lm.n:
-            ax.plot(
-                -lm.centre[:, 1],
-                lm.centre[:, 0],
-                "--",
-                color="0.5",
-                lw=1,
-                label="local centre line",
-            )
-        pts = np.column_stack([-plan.path[:, 1], plan.path[:, 0]])
+        centre = np.asarray(panel["centre"])
+        if len(centre):
+            ax.plot(-centre[:, 1], centre[:, 0], "--", color="0.5", lw=1,
+                    label="local centre line")  # fmt: skip
+        path, speeds = np.asarray(panel["path"]), np.asarray(panel["speeds"])
+        pts = np.column_stack([-path[:, 1], path[:, 0]])
         segs = np.stack([pts[:-1], pts[1:]], axis=1)
         lc = LineCollection(segs, cmap="jet", norm=plt.Normalize(*SPEED_RANGE), linewidths=3)
-        lc.set_array(0.5 * (plan.speeds[:-1] + plan.speeds[1:]))
+        lc.set_array(0.5 * (speeds[:-1] + speeds[1:]))
         ax.add_collection(lc)
         ax.annotate(
             "",
@@ -144,7 +138,8 @@ def plot_local_plans(panels: list[dict], out: Path, title: str = "") -> Path:
         ax.set_xlabel("-y (m), right +")
         ax.set_ylabel("x (m), forward")
         ax.set_title(
-            f"{panel['label']}\n{plan.source}, {plan.planned_time:.2f} s planned", fontsize=10
+            f"{panel['label']}\n{panel['source']}, {float(panel['planned_time']):.2f} s planned",
+            fontsize=10,
         )
         ax.grid(alpha=0.3)
         fig.colorbar(lc, ax=ax, label="planned speed (m/s)", shrink=0.8)
@@ -179,32 +174,68 @@ def plot_speed_comparison(
 
 
 PLAN_FRACTIONS = (0.12, 0.34)
-"""Where along a lap :func:`plot_lap_plans` shows the planner's plans (fraction of steps)."""
+"""Where along a lap :func:`plan_panels` takes the planner's plans (fraction of steps)."""
+PANEL_KEYS = ("left", "right", "centre", "path", "speeds")
+"""The arrays of a plan panel (vehicle frame, m; speeds m/s)."""
 
 
-def plot_lap_plans(
-    log, out: Path, title: str = "", fractions: tuple[float, ...] = PLAN_FRACTIONS
-) -> Path | None:
-    """The plans a local planner really made during a lap (its recorded snapshots).
+def plan_panels(log, fractions: tuple[float, ...] = PLAN_FRACTIONS) -> list[dict]:
+    """Panels of the plans a local planner really made during a lap (its snapshots).
 
     Args:
-        log: a :class:`~lmrace.core.simulator.LapLog` raced with ``snapshots=True``.
-        out: destination PNG.
-        title: figure title.
-        fractions: where along the lap (fraction of its steps) to show a plan.
+        log: a :class:`~lmrace.core.simulator.LapLog` raced with ``snapshots=True``; each
+            snapshot has a ``local_map`` (left/right boundaries, centre), ``path``,
+            ``speeds``, ``source`` and ``planned_time``.
+        fractions: where along the lap (fraction of its steps) to take a plan.
 
     Returns:
-        The path written, or None when the lap holds no plan snapshots.
+        Plain dicts (numbers and arrays only: they can be saved and redrawn), possibly
+        empty when the lap holds no plans.
     """
     from lmrace.core.simulator import T_T
 
     plans = log.snapshots
-    if not plans or all(p is None for p in plans):
-        return None
     panels = []
-    for frac in fractions:
+    for frac in fractions if plans else ():
         k = min(int(frac * len(plans)), len(plans) - 1)
-        if plans[k] is not None:
-            t = float(log.trace[k, T_T])
-            panels.append({"plan": plans[k], "label": f"lap {log.lap}, step {k}, t = {t:.2f} s"})
-    return plot_local_plans(panels, out, title=title) if panels else None
+        plan = plans[k]
+        if plan is None:
+            continue
+        lm = plan.local_map
+        panels.append(
+            {
+                "left": lm.left_boundary, "right": lm.right_boundary, "centre": lm.centre,
+                "path": plan.path, "speeds": plan.speeds, "source": plan.source,
+                "planned_time": float(plan.planned_time),
+                "label": f"lap {log.lap}, step {k}, t = {float(log.trace[k, T_T]):.2f} s",
+            }
+        )  # fmt: skip
+    return panels
+
+
+def save_plan_panels(panels: list[dict], path: Path) -> Path:
+    """Write :func:`plan_panels` to an ``.npz`` (so the figure can be redrawn from files)."""
+    from lmrace.core.io import atomic_path
+
+    arrays: dict[str, np.ndarray] = {"count": np.array(len(panels))}
+    for i, panel in enumerate(panels):
+        for key in PANEL_KEYS:
+            arrays[f"{i}_{key}"] = np.asarray(panel[key], dtype=float)
+        arrays[f"{i}_meta"] = np.array([panel["source"], panel["label"]])
+        arrays[f"{i}_planned_time"] = np.array(panel["planned_time"])
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+    return Path(path)
+
+
+def load_plan_panels(path: Path) -> list[dict]:
+    """Read panels written by :func:`save_plan_panels`."""
+    with np.load(path) as data:
+        panels = []
+        for i in range(int(data["count"])):
+            panel = {key: data[f"{i}_{key}"] for key in PANEL_KEYS}
+            panel["source"], panel["label"] = (str(v) for v in data[f"{i}_meta"])
+            panel["planned_time"] = float(data[f"{i}_planned_time"])
+            panels.append(panel)
+    return panels
