@@ -6,26 +6,39 @@ Usage::
 
 Poses are taken evenly along the track's centre line, heading along it; each is scanned
 ``--repeat`` times and every scan is timed on its own (``perf_counter_ns``). The first
-scan (numba compile or cache load) is timed separately. Track folders are searched in
-``--maps``, then ``$LMRACE_MAPS``.
+scan (numba compile or cache load) is timed separately. Also timed: the noise draw alone
+(``num_beams`` standard normals, part of "scan + noise"), and ``ScanSimulator.cast`` of a
+particle filter's kind (500 poses near the centre line, every 24th beam) per pose. Track
+folders are searched in ``--maps``, then ``$LMRACE_MAPS``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import track_folders
-from lmrace.core.collision import CollisionChecker
-from lmrace.core.config import LidarConfig, SimConfig, VehicleParams
-from lmrace.core.grid import load_map_yaml
-from lmrace.core.lidar import ScanSimulator
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks.common import track_folders  # noqa: E402
+from lmrace.core.collision import CollisionChecker  # noqa: E402
+from lmrace.core.config import LidarConfig, SimConfig, VehicleParams  # noqa: E402
+from lmrace.core.grid import load_map_yaml  # noqa: E402
+from lmrace.core.lidar import ScanSimulator  # noqa: E402
 
 NS_PER_US = 1e3
 P95 = 95
+FILTER_POSES = 500
+"""Poses of one particle-filter-like ``cast`` call."""
+FILTER_BEAM_STRIDE = 24
+"""Every this many beams in that call."""
+FILTER_SPREAD = 0.3
+"""Standard deviation of the particles around the centre line (m, and rad for the yaw)."""
 
 
 def find_track(name: str, maps: str | None) -> Path:
@@ -89,6 +102,22 @@ def main() -> None:
             noisy.append(time.perf_counter_ns() - start)
     summary(f"scan {cfg.num_beams} beams", np.array(clean))
     summary("scan + noise", np.array(noisy))
+    draws = []
+    buffer = np.empty(cfg.num_beams)
+    for _ in range(args.repeat * len(poses)):
+        start = time.perf_counter_ns()
+        rng.standard_normal(out=buffer)
+        draws.append(time.perf_counter_ns() - start)
+    summary("  of which noise draw", np.array(draws))
+
+    beams = np.arange(0, cfg.num_beams, FILTER_BEAM_STRIDE)
+    casts = []
+    for pose in poses[:: max(1, len(poses) // 20)]:
+        particles = pose + rng.normal(0.0, FILTER_SPREAD, (FILTER_POSES, 3))
+        start = time.perf_counter_ns()
+        sim.cast(particles, beams)
+        casts.append((time.perf_counter_ns() - start) / FILTER_POSES)
+    summary(f"cast, per pose ({beams.size} b.)", np.array(casts))
 
     vehicle, simcfg = VehicleParams(), SimConfig()
     checker = CollisionChecker(grid, vehicle.length, vehicle.width, simcfg.edge_points)

@@ -95,8 +95,9 @@ def test_profile_writes_timing(tmp_path):
     assert result.exit_code == 1, result.output  # the one lap timed out
     with open(out / "timing.csv") as fh:
         rows = {r["component"]: r for r in csv.DictReader(fh)}
-    assert {"scan", "dynamics", "collision", "progress", "sim_step"} <= set(rows)
-    assert int(rows["dynamics"]["calls"]) == 4 * int(rows["progress"]["calls"])
+    assert {"scan", "physics", "sim_step"} <= set(rows)
+    assert int(rows["physics"]["calls"]) == int(rows["sim_step"]["calls"]) > 0
+    assert 0 < float(rows["physics"]["median_us"]) < float(rows["sim_step"]["median_us"])
     assert float(rows["scan"]["median_us"]) > 0
 
 

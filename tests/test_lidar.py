@@ -284,3 +284,20 @@ def test_cast_from_many_poses_equals_single_scans():
     for row, pose in zip(many, poses, strict=True):
         np.testing.assert_array_equal(row, scanner.scan(pose)[beams])
     np.testing.assert_array_equal(scanner.cast(poses), np.array([scanner.scan(p) for p in poses]))
+
+
+def test_noise_is_rng_normal_added_after_the_cap_bit_for_bit(esp, ref_scans) -> None:
+    """A noisy scan is the clean scan plus ``rng.normal(0, noise_std, num_beams)`` from the
+    same generator state, exactly; one draw per scan, nothing else."""
+    sim = ScanSimulator(esp, LidarConfig())
+    ours, theirs = np.random.default_rng(8), np.random.default_rng(8)
+    for pose in ref_scans["poses"]:
+        expected = sim.scan(pose) + theirs.normal(0.0, sim.cfg.noise_std, sim.num_beams)
+        np.testing.assert_array_equal(sim.scan(pose, ours), expected)
+    assert ours.random() == theirs.random()  # the streams are at the same place
+
+
+def test_scanners_of_one_grid_share_one_read_only_field(esp) -> None:
+    a, b = ScanSimulator(esp, LidarConfig()), ScanSimulator(esp, LidarConfig(num_beams=90))
+    assert a._field is b._field and not a._field.flags.writeable
+    np.testing.assert_array_equal(a._field, safe_step_field(esp))

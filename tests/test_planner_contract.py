@@ -199,7 +199,7 @@ def test_a_planner_from_an_installed_package_is_listed_and_races(tmp_path):
          "--out", str(out), "--set", "planner.speed=1.5", "--set", "simulator.time_limit=4"],
         capture_output=True, text=True, env=env, cwd=tmp_path,
     )  # fmt: skip
-    assert raced.returncode == 0, raced.stderr
+    assert raced.returncode == 1, raced.stderr  # it drives straight: the lap ends (exit 1)
     laps = (out / "laps.csv").read_text().splitlines()
     assert laps[1].startswith("straight-line,lmr1,0,")
     assert np.isclose(float(laps[1].split(",")[8]), 1.5, atol=0.6)  # mean speed near 1.5

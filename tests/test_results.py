@@ -76,7 +76,7 @@ def test_read_run_round_trips_a_profile(tmp_path):
            "--set", "simulator.time_limit=3", code=1)  # fmt: skip (the lap times out: exit 1)
     run = read_run(out)
     assert run.kind == "profile"
-    assert {"planner_total", "planning", "scan", "dynamics"} <= set(run.timing["component"])
+    assert {"planner_total", "planning", "scan", "physics"} <= set(run.timing["component"])
     assert run.laps["planning_median_ms"][0] > 0
     assert pd.isna(run.laps["perception_median_ms"][0])
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -16,7 +17,7 @@ from lmrace.core.planners.base import Action, ScanObservation
 from lmrace.core.planners.registry import planner_spec
 from lmrace.core.results import COMPUTE_COLUMNS, LAPS_FILE, RUN_FILE
 from lmrace.core.runs import write_race
-from lmrace.core.simulator import Simulator, start_positions
+from lmrace.core.simulator import TRACE_COLUMNS, Simulator, start_positions
 from lmrace.core.track import Track
 
 
@@ -158,3 +159,76 @@ def test_observations_carry_odometry_and_the_last_command():
     assert obs.speed == pytest.approx(step.info.state[3]) and obs.speed > 1.0
     assert obs.yaw_rate == step.info.state[5] and obs.yaw_rate > 0.0  # turning left
     assert not hasattr(obs, "pose")
+
+
+CENTRING = Path(__file__).parent / "fixtures" / "centring_aut" / "centring"
+"""Laps of :class:`Centring` on aut recorded with the uncompiled simulator step (every 8th
+trace row and each lap's last)."""
+
+
+@dataclass
+class Centring:
+    """A scan-only driver that steers toward the middle between the side walls and slows
+    for walls ahead: its every command depends on the exact scan."""
+
+    gain: float
+    needs_map: ClassVar[bool] = False
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, obs: ScanObservation) -> Action:
+        scan = obs.scan
+        n, sixth = scan.size, scan.size // 6
+        left = scan[n // 2 + sixth : n // 2 + 2 * sixth].mean()
+        right = scan[n // 2 - 2 * sixth : n // 2 - sixth].mean()
+        steer = np.clip(self.gain * (left - right) / (left + right), -0.4, 0.4)
+        return Action(float(steer), float(min(1.0 + scan[n // 2 - 10 : n // 2 + 10].min(), 5.0)))
+
+    def stats(self) -> dict[str, int]:
+        return {}
+
+
+@pytest.mark.slow
+def test_scan_driven_laps_on_aut_are_unchanged_bit_for_bit(real_maps_dir):
+    """A complete lap and a crash with noisy scans: every recorded trace value, step count,
+    lap time and progress as the uncompiled simulator step gave them, bit for bit."""
+    from lmrace.core.maps import find_track, load_circuit
+    from lmrace.core.simulator import noise_generators
+
+    circuit = load_circuit(find_track("aut", [real_maps_dir("aut")]))
+    sim = Simulator(circuit.track, circuit.grid, RunConfig())
+    recorded = pd.read_csv(f"{CENTRING}.trace.csv")
+    laps = pd.read_csv(f"{CENTRING}.laps.csv")
+    starts = [0.0, 0.37 * circuit.track.length]
+    runs = zip(laps["lap"], (1.0, 1.5), starts, noise_generators(7, 2), strict=True)
+    for lap, gain, start, rng in runs:
+        log = sim.run_lap(Centring(gain), start, lap=lap, rng=rng)
+        row = laps.iloc[lap]
+        assert (log.status, log.steps) == (row["status"], row["steps"])
+        assert (log.lap_time, log.progress) == (row["lap_time"], row["progress"])
+        mine = recorded[recorded["lap"] == lap]
+        np.testing.assert_array_equal(
+            log.trace[mine["step"].to_numpy()], mine[list(TRACE_COLUMNS)].to_numpy()
+        )
+    assert list(laps["status"]) == ["complete", "crash"]
+
+
+def test_progress_follows_a_car_moved_out_of_the_trackers_window():
+    """A car put 20 m further on (outside the tracker's window) is found by the global
+    search: the arc length and the distance covered jump with it."""
+    from lmrace.core.maps import BUNDLED_MAPS_DIR, find_track, load_circuit
+
+    circuit = load_circuit(find_track("lmr1", [BUNDLED_MAPS_DIR]))
+    sim = Simulator(circuit.track, circuit.grid, RunConfig())
+    sim.reset(5.0)
+    for _ in range(5):
+        step = sim.step(Action(0.0, 1.0))
+    before = step.info
+    state = before.state.copy()
+    state[[0, 1, 4]] = circuit.track.pose_at(before.s + 20.0)
+    sim.vehicle.set_state(state)
+    after = sim.step(Action(0.0, 1.0)).info
+    assert after.s == pytest.approx(before.s + 20.0, abs=0.2)
+    assert after.covered == pytest.approx(before.covered + 20.0, abs=0.2)
+    assert sim.step(Action(0.0, 1.0)).info.s == pytest.approx(after.s, abs=0.1)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lmrace.core.maps import find_track, generate_track, load_track
-from lmrace.core.track import Track
+from lmrace.core.track import TRACKER_SPACING, ProgressTracker, Track
 
 ROUND_TRIP_TOL = 1e-3
 """Projection round-trip tolerance (m), from the issue."""
@@ -119,3 +119,36 @@ def test_paper_track_lengths(real_maps_dir, name: str) -> None:
     folder = real_maps_dir(name)
     track = load_track(find_track(name, [folder]))
     assert track.length == pytest.approx(PAPER_LENGTHS[name], abs=PAPER_LENGTH_TOL)
+
+
+def chord_projection(track: Track, point: np.ndarray) -> float:
+    """Brute force: arc length of the nearest point on all the tracker's chords (m)."""
+    s, pts = track.dense(TRACKER_SPACING)
+    seg = np.roll(pts, -1, axis=0) - pts
+    t = np.clip(((point - pts) * seg).sum(axis=1) / (seg * seg).sum(axis=1), 0.0, 1.0)
+    d2 = ((pts + t[:, None] * seg - point) ** 2).sum(axis=1)
+    j = int(np.argmin(d2))
+    return float(np.mod(s[j] + t[j] * (track.length / s.size), track.length))
+
+
+def test_progress_tracker_follows_a_car_and_finds_it_after_a_jump(generated: Track) -> None:
+    """Windowed O(1) updates equal the brute-force nearest chord point, across the start
+    line and with lateral offsets; a jump out of the window gives the spline projection
+    (the global search), and the windowed search goes on from there."""
+    tracker = ProgressTracker(generated)
+    spacing = generated.length / generated.dense(TRACKER_SPACING)[0].size
+    rng = np.random.default_rng(3)
+    s = 0.0
+    jumps = 0
+    for k in range(1500):
+        jump = k % 250 == 249
+        s += rng.uniform(20.0, 40.0) if jump else rng.uniform(0.0, 0.4)
+        jumps += jump
+        point = generated.at(s) + rng.uniform(-0.5, 0.5) * generated.normal_at(s)
+        got = tracker.update(point)
+        assert 0.0 <= got < generated.length
+        expected = generated.project(point)[0] if jump else chord_projection(generated, point)
+        assert cyclic_gap(np.array(got), np.array(expected), generated.length) < 1e-9, k
+        centre = tracker.index_array[0] * spacing  # the window follows the car
+        assert cyclic_gap(np.array(centre), np.array(got), generated.length) < spacing
+    assert jumps == 6 and s > generated.length  # several laps of the loop

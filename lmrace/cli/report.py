@@ -256,8 +256,93 @@ def reproduce(
     console.print(f"report: {outcome.report / 'report.md'}")
 
 
+def frontier(
+    planner: Annotated[
+        list[str],
+        typer.Option("--planner", "-p", metavar="NAME",
+                     help="Planner (repeatable): its aggressiveness knob is swept."),
+    ],  # fmt: skip
+    maps: Annotated[
+        str, typer.Option("--maps", metavar="A,B,...", help="Comma-separated tracks.")
+    ] = "aut,esp,gbr",
+    road_mu: Annotated[
+        list[float] | None,
+        typer.Option("--road-mu", min=0.1, max=2.0, metavar="MU",
+                     help="Road friction with saturating tyres (repeatable) [default: 0.7]."),
+    ] = None,  # fmt: skip
+    values: Annotated[
+        str | None,
+        typer.Option("--values", metavar="A,B,...",
+                     help="Settings of the knob to try [default: the planner's own list]."),
+    ] = None,  # fmt: skip
+    seeds: Annotated[
+        int, typer.Option("--seeds", min=1, max=MAX_SEEDS, metavar="N", help="Seeds per setting.")
+    ] = 5,
+    laps: Annotated[
+        int, typer.Option("--laps", "-n", min=1, max=1000, metavar="N", help="Laps per run.")
+    ] = 5,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", metavar="DIR", help="Folder [default: results/frontier_<time>]."),
+    ] = None,  # fmt: skip
+    jobs: JobsOption = 1,
+    dask: DaskOption = None,
+    set_: SetOption = None,
+    maps_dir: MapsDirOption = None,
+) -> None:
+    """Each planner's best safe setting on physical friction (saturating tyres).
+
+    For every road friction, sweeps each planner's aggressiveness knob (the friction its
+    speed profile assumes; FTG's lateral acceleration; a learned policy's speed scale) over
+    tracks x seeds x laps and reports the fastest setting that completes every lap, with its
+    lateral acceleration and the gap to the physical limit (the raceline's planned lap at
+    the road friction).
+    """
+    from lmrace.core.frontier import KNOBS, best_settings, frontier_requests, physical_limit
+    from lmrace.core.maps import load
+    from lmrace.core.planners.registry import planner_spec
+    from lmrace.core.report.frontier import write_frontier
+    from lmrace.core.sweep import run_grid, summary_rows
+
+    names = [m.strip() for m in maps.split(",") if m.strip()]
+    for name in planner:
+        planner_spec(name)
+        if name not in KNOBS:
+            raise LmraceError(f"--planner {name}: no aggressiveness knob known for it")
+    folders = track_folders(maps_dir)
+    limits = {}
+    mus = road_mu or [0.7]
+    for mu in mus:
+        for m in names:
+            limits[(m, mu)] = physical_limit(load(m, folders).track, mu)
+    out_dir = out or default_results_dir("frontier")
+    plan = []
+    for mu in mus:
+        for name in planner:
+            given = values.split(",") if values else None
+            key, requests = frontier_requests(name, names, mu, given, seeds, laps,
+                                              overrides=tuple(set_ or ()))  # fmt: skip
+            plan.append((mu, name, key, requests))
+    total = sum(len(r) for *_, r in plan)
+    progress, on_done = _grid_progress(total, "frontier")
+    results = []
+    try:
+        with progress:
+            for mu, name, key, requests in plan:
+                root = out_dir / "runs" / f"road{mu:g}"
+                records = run_grid(requests, folders, root, jobs, dask, on_done, sys.argv)
+                rows = summary_rows(records, [(key, [])])
+                results.append((mu, name, key, rows, best_settings(rows, key)))
+    except KeyboardInterrupt:
+        kept = out_dir / "runs"
+        raise Interrupted(f"finished runs are in {kept} (run again to continue)") from None
+    written = write_frontier(results, limits, out_dir)
+    console.print(f"frontier: {written[0]}")
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``report``, ``sweep`` and ``reproduce`` to ``app``."""
+    """Add ``report``, ``sweep``, ``frontier`` and ``reproduce`` to ``app``."""
     app.command("report")(user_errors(report))
     app.command("sweep")(user_errors(sweep))
+    app.command("frontier")(user_errors(frontier))
     app.command("reproduce")(user_errors(reproduce))

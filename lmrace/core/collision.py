@@ -50,6 +50,35 @@ def body_points(length: float, width: float, edge_points: int) -> np.ndarray:
     return np.ascontiguousarray(np.vstack([corners, *edges]), dtype=np.float64)
 
 
+@njit(cache=True, inline="always")
+def collides_at(
+    x: float,
+    y: float,
+    yaw: float,
+    points: np.ndarray,
+    occupied: np.ndarray,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+) -> bool:
+    """:func:`collides` for a pose given as three floats x, y (m), yaw (rad)."""
+    h, w = occupied.shape
+    c = np.cos(yaw)
+    s = np.sin(yaw)
+    inv_res = 1.0 / resolution
+    for k in range(points.shape[0]):
+        px = x + c * points[k, 0] - s * points[k, 1]
+        py = y + s * points[k, 0] + c * points[k, 1]
+        fx = (px - origin_x) * inv_res
+        fy = (py - origin_y) * inv_res
+        # Written so that NaN fails every comparison and counts as outside.
+        if not (fx >= 0.0 and fx < w and fy >= 0.0 and fy < h):
+            return True
+        if occupied[int(fy), int(fx)]:
+            return True
+    return False
+
+
 @njit(cache=True)
 def collides(
     pose: np.ndarray,
@@ -75,21 +104,7 @@ def collides(
         True if any point, rotated by yaw and translated to (x, y), lies outside the map or
         in an occupied cell. A non-finite pose counts as a collision.
     """
-    h, w = occupied.shape
-    c = np.cos(pose[2])
-    s = np.sin(pose[2])
-    inv_res = 1.0 / resolution
-    for k in range(points.shape[0]):
-        px = pose[0] + c * points[k, 0] - s * points[k, 1]
-        py = pose[1] + s * points[k, 0] + c * points[k, 1]
-        fx = (px - origin_x) * inv_res
-        fy = (py - origin_y) * inv_res
-        # Written so that NaN fails every comparison and counts as outside.
-        if not (fx >= 0.0 and fx < w and fy >= 0.0 and fy < h):
-            return True
-        if occupied[int(fy), int(fx)]:
-            return True
-    return False
+    return collides_at(pose[0], pose[1], pose[2], points, occupied, resolution, origin_x, origin_y)
 
 
 class CollisionChecker:

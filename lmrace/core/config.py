@@ -79,11 +79,21 @@ def check_ranges(obj: Any, prefix: str = "") -> None:
 class VehicleParams:
     """The simulated F1TENTH car: single-track dynamic model, actuators and body.
 
-    Defaults are the F1TENTH gym values used by the paper.
+    Defaults are the F1TENTH gym values used by the paper, with its linear tyres; the
+    ``saturating`` tyres of :mod:`lmrace.core.vehicle` make ``mu`` the road's friction.
     """
 
     mu: float = 1.0489
-    """Tyre-road friction coefficient (-)."""
+    """Tyre-road friction coefficient (-): with ``linear`` tyres it only scales the
+    cornering stiffness (the paper's model: no force limit); with ``saturating`` tyres it
+    is also the friction limit mu F_z of every axle and of the acceleration."""
+    tyre: Literal["linear", "saturating"] = "linear"
+    """Tyre model: ``linear`` (the paper's, force proportional to slip without bound) or
+    ``saturating`` (Pacejka's Magic Formula under a friction ellipse, equal to ``linear``
+    at small slip)."""
+    tyre_shape: float = 1.5
+    """Shape factor C of the Magic Formula (``saturating`` only): the lateral force peaks at
+    mu F_z and falls to sin(C pi / 2) of it in a full slide (-)."""
     C_Sf: float = 4.718
     """Front cornering-stiffness coefficient (1/rad)."""
     C_Sr: float = 5.4562
@@ -135,6 +145,7 @@ class VehicleParams:
         "v_min": (-100.0, 0.0), "v_max": (0.01, 100.0), "length": (0.01, 10.0),
         "width": (0.01, 10.0), "g": (0.1, 100.0), "kinematic_speed": (0.0, 10.0),
         "steer_delay_steps": (0, 100), "steer_deadband": (0.0, 0.1),
+        "tyre_shape": (1.0, 1.99),
     }  # fmt: skip
     """Sensible ranges: a 1:10 car, and anything a bigger model car could be."""
 

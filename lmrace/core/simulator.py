@@ -17,6 +17,10 @@ One :meth:`Simulator.step` (``substeps * dt`` = 0.04 s by default):
 2. progress along the centre line is updated;
 3. unless the lap has ended, a new scan is taken: the next :class:`ScanObservation`.
 
+Steps 1-2 are one compiled call (:func:`lmrace.core.physics.planner_period`), step 3 another
+(:meth:`lmrace.core.lidar.ScanSimulator.scan_at`); :class:`lmrace.core.batch.BatchSimulator`
+steps many independent cars with the same kernels and the same numbers.
+
 Lap accounting improves on the paper's simulator: a lap is complete when the car crosses
 the line through its own start pose, perpendicular to the track, after covering at least
 ``min_lap_fraction`` of the lap; the finish time is interpolated linearly inside the dynamics
@@ -41,13 +45,31 @@ from typing import Literal
 
 import numpy as np
 
+from lmrace.core import physics
 from lmrace.core.collision import CollisionChecker
 from lmrace.core.config import RunConfig
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import ScanSimulator
+from lmrace.core.physics import (
+    A_COVERED,
+    A_LAP_TIME,
+    A_S,
+    COMPLETE,
+    CRASH,
+    L_DX,
+    L_DY,
+    L_HALF,
+    L_OX,
+    L_OY,
+    N_DYN,
+    N_PENDING,
+    PeriodArrays,
+    advance_covered,
+    planner_period,
+)
 from lmrace.core.planners.base import Action, MapObservation, Planner, ScanObservation
 from lmrace.core.timing import NULL_TIMERS, Timers
-from lmrace.core.track import ProgressTracker, Track
+from lmrace.core.track import TRACKER_LOST_DISTANCE, ProgressTracker, Track
 from lmrace.core.vehicle import S_BETA, S_DELTA, S_V, S_X, S_Y, S_YAW, S_YAW_RATE, Vehicle
 
 LapStatus = Literal["complete", "crash", "timeout"]
@@ -66,6 +88,8 @@ T_T, T_X, T_Y, T_YAW, T_V, T_DELTA, T_STEER_CMD, T_SPEED_CMD, T_S, T_YAW_RATE, T
 
 START_LINE_MARGIN = 1.0
 """The start line reaches this far beyond the widest track half-width (m)."""
+POSE_INDEX = np.array([S_X, S_Y, S_YAW])
+"""State entries of the pose x, y, yaw."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,8 +204,9 @@ class Simulator:
         track: the centre line (progress, start poses, lap line).
         grid: the occupancy grid (scans, collisions).
         config: the resolved run configuration.
-        timers: the simulator's own component timers ("dynamics", "collision", "progress",
-            "scan", "sim_step"); :data:`NULL_TIMERS` (default) records nothing.
+        timers: the simulator's own component timers: "physics" (the dynamics substeps,
+            collision checks, lap line and progress of a step: one compiled call), "scan"
+            and "sim_step" (the whole step); :data:`NULL_TIMERS` (default) records nothing.
     """
 
     def __init__(
@@ -205,8 +230,27 @@ class Simulator:
         self.max_steps = int(np.ceil(sim.time_limit / (sim.dt * sim.substeps) - 1e-9))
         self.line_half_length = float(track.widths.max()) + START_LINE_MARGIN
         self._min_cover = sim.min_lap_fraction * track.length
+        self._dt = float(sim.dt)
         self._rng: np.random.Generator | None = None
         self._running = False
+        # The compiled step's arguments: live arrays of the car, the tracker and the lap.
+        points, arc, ds, half, length = self.tracker.arrays
+        state, steer_buf, buf_head, params, method = self.vehicle.kernel_arrays
+        constants = PeriodArrays.build(
+            dt=self._dt, substeps=sim.substeps, integrator=method,
+            resolution=grid.resolution, origin=grid.origin, min_cover=self._min_cover,
+            tracker_ds=ds, tracker_half=half, length=length,
+            lost_distance=TRACKER_LOST_DISTANCE,
+        )  # fmt: skip
+        self._line = np.zeros(len(physics.LINE_FIELDS))
+        self._line[L_HALF] = self.line_half_length
+        self._lap = np.zeros(len(physics.LAP_FIELDS))
+        self._counters = np.zeros(len(physics.COUNTER_FIELDS), dtype=np.int64)
+        self._period_args = (
+            state, steer_buf, buf_head, params, self.collision.points, grid.occupied,
+            points, arc, self.tracker.index_array, constants.config, constants.int_config,
+            self._line, self._lap, self._counters,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ environment API
     def reset(self, start_s: float, rng: np.random.Generator | None = None) -> ScanObservation:
@@ -214,23 +258,25 @@ class Simulator:
 
         Args:
             start_s: arc length of the start pose; the lap line runs through it.
-            rng: the lap's scan-noise generator; ``None`` gives noise-free scans.
+            rng: the lap's scan-noise generator; ``None`` gives noise-free scans. Every
+                scan draws ``rng.normal(0, noise_std, num_beams)`` from it, nothing else.
 
         Returns:
             The first observation.
         """
         pose = self.track.pose_at(start_s)
-        self._line_origin = pose[:2].copy()
-        self._line_dir = np.array([np.cos(pose[2]), np.sin(pose[2])])
+        line = self._line
+        line[L_OX], line[L_OY] = pose[0], pose[1]
+        line[L_DX], line[L_DY] = np.cos(pose[2]), np.sin(pose[2])
         self.vehicle.reset(pose)
         self.tracker.reset(start_s)
         self._rng = rng
-        self._n_dyn = 0  # dynamics steps taken; t = n_dyn * dt without accumulated rounding
         self._k = 0  # planner steps taken
-        self._covered = 0.0
-        self._s = float(start_s)
+        # t = n_dyn * dt (dynamics steps taken) without accumulated rounding
+        self._counters[:] = 0
+        self._lap[A_COVERED], self._lap[A_S], self._lap[A_LAP_TIME] = 0.0, start_s, np.nan
         self._running = True
-        self._scan = self.scanner.scan(pose, rng)
+        self._scan = self.scanner.scan_at(float(pose[0]), float(pose[1]), float(pose[2]), rng)
         return self._observation(Action(0.0, 0.0))
 
     def step(self, action: Action) -> Step:
@@ -239,64 +285,38 @@ class Simulator:
             raise RuntimeError("step() after the lap ended: call reset() first")
         timers = self.timers
         t_step = timers.start()
-        sim = self.config.simulator
-        dt = sim.dt
-        steer, speed = float(action.steer), float(action.speed)
-        vehicle = self.vehicle
-        state = vehicle.state
         self._k += 1
+        t0 = timers.start()
+        code = planner_period(float(action.steer), float(action.speed), *self._period_args)
+        state = self.vehicle.state
+        if code != CRASH and self._counters[N_PENDING]:  # the car left the tracker's window
+            s_now = self.tracker.relocate(float(state[S_X]), float(state[S_Y]))
+            advance_covered(self._lap, s_now, self.track.length)
+        timers.stop("physics", t0)
+        t = self.t
         status: StepStatus = "running"
         lap_time = float("nan")
-        along = self._along(state[S_X], state[S_Y])
-        for _ in range(sim.substeps):
-            prev_along = along
-            t0 = timers.start()
-            vehicle.step(steer, speed)
-            timers.stop("dynamics", t0)
-            t0 = timers.start()
-            crashed = self.collision.check(vehicle.pose)
-            timers.stop("collision", t0)
-            self._n_dyn += 1
-            t = self._n_dyn * dt
-            if crashed:
-                status, lap_time = "crash", t
-                break
-            x, y = state[S_X], state[S_Y]
-            along = self._along(x, y)
-            if prev_along < 0.0 <= along and self._covered >= self._min_cover:
-                lateral = -(x - self._line_origin[0]) * self._line_dir[1] + (
-                    y - self._line_origin[1]
-                ) * self._line_dir[0]
-                if abs(lateral) <= self.line_half_length:
-                    frac = -prev_along / (along - prev_along)
-                    status, lap_time = "complete", t - dt + frac * dt
-                    break
-        t = self._n_dyn * dt
-        if status != "crash":  # a crashed state may be non-finite: no progress update
-            t0 = timers.start()
-            s_now = self.tracker.update(state[:2])
-            length = self.track.length
-            delta_s = (s_now - self._s + length / 2) % length
-            self._covered += delta_s - length / 2
-            self._s = s_now
-            timers.stop("progress", t0)
-        if status == "running" and self._k >= self.max_steps:
+        if code == CRASH:
+            status, lap_time = "crash", float(self._lap[A_LAP_TIME])
+        elif code == COMPLETE:
+            status, lap_time = "complete", float(self._lap[A_LAP_TIME])
+        elif self._k >= self.max_steps:
             status, lap_time = "timeout", t
         obs = None
         if status == "running":
             t0 = timers.start()
-            self._scan = self.scanner.scan(vehicle.pose, self._rng)
+            self._scan = self.scanner.scan_at(state[S_X], state[S_Y], state[S_YAW], self._rng)
             timers.stop("scan", t0)
             obs = self._observation(action)
         else:
             self._running = False
         timers.stop("sim_step", t_step)
-        return Step(obs, status, StepInfo(t, state.copy(), self._s, self._covered, lap_time))
+        return Step(obs, status, StepInfo(t, state.copy(), self.s, self.covered, lap_time))
 
     @property
     def t(self) -> float:
         """Simulated time since the reset (s)."""
-        return self._n_dyn * self.config.simulator.dt
+        return int(self._counters[N_DYN]) * self._dt
 
     @property
     def pose(self) -> np.ndarray:
@@ -311,18 +331,12 @@ class Simulator:
     @property
     def s(self) -> float:
         """Arc length of the car's projection on the centre line at the last step (m)."""
-        return self._s
+        return float(self._lap[A_S])
 
     @property
     def covered(self) -> float:
         """Centre-line distance covered since the reset, signed (m)."""
-        return self._covered
-
-    def _along(self, x: float, y: float) -> float:
-        """Signed distance of (x, y) past the start line along the start heading (m)."""
-        return (x - self._line_origin[0]) * self._line_dir[0] + (
-            y - self._line_origin[1]
-        ) * self._line_dir[1]
+        return float(self._lap[A_COVERED])
 
     def _observation(self, last: Action) -> ScanObservation:
         state = self.vehicle.state
@@ -368,18 +382,18 @@ class Simulator:
         snapshot = getattr(planner, "snapshot", None) if snapshots else None
         kept: list[object] = []
         k = 0
+        state = self.vehicle.state
         while True:
-            state = self.vehicle.state
             seen = self._with_pose(obs) if needs_map else obs
             t0 = timers.start()
             action = planner.plan(seen)
             timers.stop("planner_total", t0)
             if snapshot is not None:
                 kept.append(snapshot())
+            x = state.tolist()
             trace[k] = (
-                self.t, state[S_X], state[S_Y], state[S_YAW], state[S_V], state[S_DELTA],
-                float(action.steer), float(action.speed), self._s,
-                state[S_YAW_RATE], state[S_BETA],
+                self.t, x[S_X], x[S_Y], x[S_YAW], x[S_V], x[S_DELTA],
+                float(action.steer), float(action.speed), self.s, x[S_YAW_RATE], x[S_BETA],
             )  # fmt: skip
             k += 1
             step = self.step(action)
@@ -390,7 +404,7 @@ class Simulator:
             obs = step.obs
         status: LapStatus = step.status  # type: ignore[assignment]
         metrics = getattr(planner, "metrics", None)
-        progress = self.track.length if status == "complete" else max(self._covered, 0.0)
+        progress = self.track.length if status == "complete" else max(self.covered, 0.0)
         return LapLog(
             lap=lap,
             start_s=float(start_s),
@@ -411,5 +425,5 @@ class Simulator:
             yaw_rate=obs.yaw_rate,
             steer_cmd=obs.steer_cmd,
             speed_cmd=obs.speed_cmd,
-            pose=self.vehicle.pose,
+            pose=self.vehicle.state.take(POSE_INDEX),
         )

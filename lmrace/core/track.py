@@ -20,9 +20,13 @@ exact to well below a millimetre, across the start line too.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
@@ -236,6 +240,105 @@ TRACKER_WINDOW = 2.0
 """Half-length of the arc searched around the previous progress (m)."""
 TRACKER_LOST_DISTANCE = 3.0
 """Beyond this distance from the windowed match the tracker searches the whole loop (m)."""
+TRACKER_LOST = -1
+"""Index returned by :func:`tracker_search` when the point left the window (global search)."""
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c with one rounding (LLVM ``llvm.fma.f64``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fnty = ir.FunctionType(double, [double, double, double])
+        fn = builder.module.declare_intrinsic("llvm.fma", [double], fnty)
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
+def _dot2(ax: float, ay: float, bx: float, by: float) -> float:
+    """a . b of two 2-vectors as fma(a_y, b_y, a_x b_x): the rounding of the BLAS ``ddot``
+    that ``np.dot`` calls for float64 vectors, so that results match NumPy's bit for bit."""
+    return _fma(ay, by, ax * bx)
+
+
+@njit(cache=True, inline="always")
+def wrap_arc(s: float, length: float) -> float:
+    """``s`` wrapped into [0, length) exactly as ``np.mod`` (a zero result is +0.0)."""
+    m = np.fmod(s, length)
+    if m == 0.0:
+        return 0.0
+    if (m < 0.0) != (length < 0.0):
+        m += length
+    return m
+
+
+@njit(cache=True)
+def tracker_search(
+    px: float,
+    py: float,
+    i_prev: int,
+    half: int,
+    pts: np.ndarray,
+    arc: np.ndarray,
+    ds: float,
+    length: float,
+    lost_distance: float,
+) -> tuple[int, float]:
+    """The windowed step of :meth:`ProgressTracker.update`, compiled.
+
+    Args:
+        px, py: the point (m).
+        i_prev: index of the previous match in ``pts``.
+        half: window half-width in samples; the window is ``i_prev - half .. i_prev + half``
+            (cyclic).
+        pts: (n, 2) centre-line samples every ``ds`` metres (m); ``arc``: their (n,) arc
+            lengths (m); ``length``: the loop length (m).
+        lost_distance: the largest accepted distance to the nearest sample (m).
+
+    Returns:
+        (i, s): the new match index and the arc length in [0, length) of the nearest
+        point on the chords (i - 1, i) and (i, i + 1); or (:data:`TRACKER_LOST`, nan)
+        when the nearest sample is farther than ``lost_distance`` or at the window's edge.
+    """
+    n = pts.shape[0]
+    size = 2 * half + 1
+    # nearest sample: the first minimum, as np.argmin (which also returns a first NaN)
+    j_best = 0
+    d2_best = np.inf
+    for j in range(size):
+        k = (i_prev - half + j) % n
+        dx = pts[k, 0] - px
+        dy = pts[k, 1] - py
+        d2 = dx * dx + dy * dy
+        if j == 0 or d2 < d2_best or (math.isnan(d2) and not math.isnan(d2_best)):
+            j_best, d2_best = j, d2
+    if d2_best > lost_distance**2 or j_best == 0 or j_best == size - 1:
+        return TRACKER_LOST, np.nan
+    i = (i_prev - half + j_best) % n
+    # refine on the chords (i - 1, i) and (i, i + 1)
+    best_s = arc[i]
+    best_d2 = d2_best
+    p0 = pts[i, 0]
+    p1 = pts[i, 1]
+    nxt = (i + 1) % n
+    for side in range(2):
+        nb = (i - 1) % n if side == 0 else nxt
+        seg0 = pts[nb, 0] - p0
+        seg1 = pts[nb, 1] - p1
+        t = _dot2(px - p0, py - p1, seg0, seg1) / _dot2(seg0, seg1, seg0, seg1)
+        t = min(max(t, 0.0), 1.0)
+        r0 = p0 + t * seg0 - px
+        r1 = p1 + t * seg1 - py
+        d2 = _dot2(r0, r1, r0, r1)
+        if d2 < best_d2:
+            step = t * ds if nb == nxt else -t * ds
+            best_s = arc[i] + step
+            best_d2 = d2
+    return i, wrap_arc(best_s, length)
 
 
 class ProgressTracker:
@@ -244,45 +347,54 @@ class ProgressTracker:
     The car moves at most ~1 m between planner steps, so the nearest centre-line point is
     searched in a window of +-``TRACKER_WINDOW`` metres around the previous one, on a
     polyline sampled every ``TRACKER_SPACING`` metres, then refined by projecting onto
-    the two neighbouring chords. If the point is far from the window (a teleport or a
-    reset), the k-d tree of the track finds it globally.
+    the two neighbouring chords (:func:`tracker_search`, compiled). If the point is far
+    from the window (a teleport or a reset), the k-d tree of the track finds it globally.
+
+    Args:
+        track: the track to follow.
+        s0: arc length to start the search at (m).
+        index: a (1,) int64 array to keep the current sample index in, for compiled loops
+            that update it themselves (a row of a batch's array); default a new one.
     """
 
-    def __init__(self, track: Track, s0: float = 0.0) -> None:
+    def __init__(self, track: Track, s0: float = 0.0, index: np.ndarray | None = None) -> None:
         self.track = track
         self._s, self._pts = track.dense(TRACKER_SPACING)
+        self._pts = np.ascontiguousarray(self._pts)
         self._n = self._s.size
         self._ds = track.length / self._n
         self._half = int(np.ceil(TRACKER_WINDOW / self._ds))
-        self._offsets = np.arange(-self._half, self._half + 1)
+        self._length = float(track.length)
+        self.index_array = np.zeros(1, dtype=np.int64) if index is None else index
+        """(1,) int64: index of the current match among the samples (the window's centre)."""
         self.reset(s0)
 
     def reset(self, s0: float) -> None:
         """Restart the search at arc length ``s0`` (m)."""
-        self._i = int(round(float(self.track.wrap(s0)) / self._ds)) % self._n
+        self.index_array[0] = int(round(float(self.track.wrap(s0)) / self._ds)) % self._n
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, float, int, float]:
+        """(samples (n, 2), their arc lengths (n,), spacing ds, window half-width, loop
+        length): with the point and :attr:`index_array`, the arguments of
+        :func:`tracker_search`."""
+        return self._pts, self._s, self._ds, self._half, self._length
 
     def update(self, point: np.ndarray) -> float:
         """Arc length in [0, L) of the centre-line point nearest to ``point`` (2,), m."""
-        idx = (self._i + self._offsets) % self._n
-        diff = self._pts[idx] - point
-        dist2 = diff[:, 0] ** 2 + diff[:, 1] ** 2
-        j = int(np.argmin(dist2))
-        if dist2[j] > TRACKER_LOST_DISTANCE**2 or j in (0, idx.size - 1):
-            s, _ = self.track.project(point)
-            self.reset(s)
-            return float(s)
-        i = int(idx[j])
-        self._i = i
-        # refine on the chords (i-1, i) and (i, i+1)
-        best_s, best_d2 = self._s[i], dist2[j]
-        p = self._pts[i]
-        for nb in ((i - 1) % self._n, (i + 1) % self._n):
-            q = self._pts[nb]
-            seg = q - p
-            t = float(np.clip(np.dot(point - p, seg) / np.dot(seg, seg), 0.0, 1.0))
-            r = p + t * seg - point
-            d2 = float(r @ r)
-            if d2 < best_d2:
-                step = t * self._ds if nb == (i + 1) % self._n else -t * self._ds
-                best_s, best_d2 = self._s[i] + step, d2
-        return float(self.track.wrap(best_s))
+        px, py = float(point[0]), float(point[1])
+        i, s = tracker_search(
+            px, py, int(self.index_array[0]), self._half, self._pts, self._s, self._ds,
+            self._length, TRACKER_LOST_DISTANCE,
+        )  # fmt: skip
+        if i == TRACKER_LOST:
+            return self.relocate(px, py)
+        self.index_array[0] = i
+        return s
+
+    def relocate(self, px: float, py: float) -> float:
+        """Global search (the k-d tree of the track) for a point that left the window; the
+        search restarts there. Returns the arc length (m)."""
+        s, _ = self.track.project(np.array([px, py]))
+        self.reset(s)
+        return float(s)

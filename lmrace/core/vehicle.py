@@ -6,6 +6,13 @@ model): a **dynamic single-track (bicycle) model** with linear tyres and load tr
 the derivative, and the controller that turns a planner command (steering angle, speed) into
 actuator inputs (steering rate, acceleration).
 
+Tyres (``VehicleParams.tyre``). ``linear``, the paper's: the lateral force is mu C_S F_z
+alpha without bound, so no corner is ever too fast unless the car hits a wall.
+``saturating``: the same model in force form with each axle's force from Pacejka's Magic
+Formula under a friction ellipse (:mod:`lmrace.core.tyres`), and the
+acceleration limited by the same grip mu g: the force equals the linear model's at small
+slip and peaks at mu F_z, so ``mu`` becomes the road's friction and the car can slide.
+
 State
     float64 array of shape (7,), laid out as :data:`STATE_FIELDS`::
 
@@ -62,6 +69,7 @@ import numpy as np
 from numba import njit
 
 from lmrace.core.config import ConfigError, VehicleParams
+from lmrace.core.tyres import axle_forces
 
 # --------------------------------------------------------------------------- layouts
 
@@ -103,13 +111,16 @@ PARAM_FIELDS: tuple[str, ...] = (
     "kp_fwd_brake",
     "kp_rev_accel",
     "kp_rev_brake",
+    "tyre",
+    "tyre_shape",
 )
 """Layout of the float64 parameter array of :func:`params_array`.
 
 The first 19 entries are the :class:`VehicleParams` fields of the same name (SI units).
 Derived entries: ``wheelbase`` = lf + lr (m); the speed-controller gains (1/s)
 ``kp_fwd_accel`` = 10 a_max / v_max, ``kp_fwd_brake`` = 10 a_max / -v_min (used when v > 0),
-``kp_rev_accel`` = 2 a_max / v_max, ``kp_rev_brake`` = 2 a_max / -v_min (used when v <= 0).
+``kp_rev_accel`` = 2 a_max / v_max, ``kp_rev_brake`` = 2 a_max / -v_min (used when v <= 0);
+``tyre`` the tyre model's code (:data:`TYRES`) and ``tyre_shape`` its shape factor C.
 ``steer_delay_steps`` is not in the array: it is the length of the steering buffer.
 """
 PARAM_SIZE = len(PARAM_FIELDS)
@@ -139,8 +150,14 @@ PARAM_SIZE = len(PARAM_FIELDS)
     P_KP_FWD_BRAKE,
     P_KP_REV_ACCEL,
     P_KP_REV_BRAKE,
+    P_TYRE,
+    P_TYRE_SHAPE,
 ) = range(PARAM_SIZE)
 """Indices into the parameter array (see :data:`PARAM_FIELDS`)."""
+
+TYRES: dict[str, int] = {"linear": 0, "saturating": 1}
+"""Tyre model names of :class:`VehicleParams` and their kernel codes."""
+_SATURATING = 1
 
 INTEGRATORS: dict[str, int] = {"euler": 0, "rk4": 1}
 """Integrator names accepted by :class:`Vehicle` and :func:`replay`, with their kernel codes."""
@@ -185,6 +202,8 @@ def params_array(p: VehicleParams) -> np.ndarray:
     values["kp_fwd_brake"] = KP_FACTOR_MOVING * p.a_max / -p.v_min
     values["kp_rev_accel"] = KP_FACTOR_STANDSTILL * p.a_max / p.v_max
     values["kp_rev_brake"] = KP_FACTOR_STANDSTILL * p.a_max / -p.v_min
+    values["tyre"] = float(TYRES[p.tyre])
+    values["tyre_shape"] = float(p.tyre_shape)
     return np.array([values[name] for name in PARAM_FIELDS], dtype=np.float64)
 
 
@@ -219,7 +238,9 @@ def accel_constraint(v: float, a: float, p: np.ndarray) -> float:
     """Constrained longitudinal acceleration (m/s^2) at speed ``v`` (m/s).
 
     Positive limit a+ = a_max * v_switch / v when v > v_switch (constant power), else a_max.
-    0 when at or past a speed limit and pushing further, else clipped to [-a_max, a+].
+    0 when at or past a speed limit and pushing further, else clipped to [-a-, a+] with
+    a- = a_max; with saturating tyres both are also at most the grip mu g (the tyres cannot
+    transmit more, :mod:`lmrace.core.tyres`).
     """
     if v > p[P_V_SWITCH]:
         pos_limit = p[P_A_MAX] * p[P_V_SWITCH] / v
@@ -227,8 +248,13 @@ def accel_constraint(v: float, a: float, p: np.ndarray) -> float:
         pos_limit = p[P_A_MAX]
     if (v <= p[P_V_MIN] and a <= 0.0) or (v >= p[P_V_MAX] and a >= 0.0):
         return 0.0
-    if a <= -p[P_A_MAX]:
-        return -p[P_A_MAX]
+    neg_limit = -p[P_A_MAX]
+    if p[P_TYRE] == _SATURATING:
+        grip = p[P_MU] * p[P_G]
+        pos_limit = min(pos_limit, grip)
+        neg_limit = max(neg_limit, -grip)
+    if a <= neg_limit:
+        return neg_limit
     if a >= pos_limit:
         return pos_limit
     return a
@@ -304,6 +330,22 @@ def _model(x, sv: float, a: float, p: np.ndarray):
     i_z = p[P_I_Z]
     f_f = g * lr - a * h
     f_r = g * lf + a * h
+    if p[P_TYRE] == _SATURATING:
+        # The same single-track model in force form: I_z r' = l_f F_yf - l_r F_yr and
+        # m v (beta' + r) = F_yf + F_yr, with the saturating axle forces.
+        fy_f, fy_r = axle_forces(
+            delta, v, r, beta, a, f_f, f_r, mu, m, lwb, lf, lr, c_sf, c_sr, g,
+            p[P_TYRE_SHAPE],
+        )  # fmt: skip
+        return (
+            v * math.cos(yaw + beta),
+            v * math.sin(yaw + beta),
+            sv,
+            a,
+            r,
+            (lf * fy_f - lr * fy_r) / i_z,
+            (fy_f + fy_r) / (m * v) - r,
+        )
     yaw_acc = (
         -mu * m / (v * i_z * lwb) * (lf**2 * c_sf * f_f + lr**2 * c_sr * f_r) * r
         + mu * m / (i_z * lwb) * (lr * c_sr * f_r - lf * c_sf * f_f) * beta
@@ -555,3 +597,11 @@ class Vehicle:
     def pose(self) -> np.ndarray:
         """New (3,) array x, y (m, centre of gravity), yaw (rad, wrapped as the state)."""
         return self._x[[S_X, S_Y, S_YAW]]
+
+    @property
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """(state, steer_buf, buf_head, params, integrator code): the live arguments of
+        :func:`dynamics_step`, for compiled loops that step this car themselves (e.g.
+        :func:`lmrace.core.physics.planner_period`); the state is the writable array
+        behind :attr:`state`."""
+        return self._x, self._buf, self._head, self._p, self._method

@@ -1,0 +1,416 @@
+"""Many independent cars on one track, stepped together: :class:`BatchSimulator`.
+
+For sweeps and training: N cars share the track, the occupancy grid and its clearance
+field, and nothing else; each has its own start, noise stream, state, steering buffer,
+progress and lap. One :meth:`BatchSimulator.step` advances every running car by one planner
+period with two compiled calls (:func:`batch_period`: the dynamics substeps, collision checks,
+lap line and progress of all cars; :func:`batch_scan`: their scans) instead of two per car.
+
+Per car the numbers are those of a :class:`lmrace.core.simulator.Simulator` given the same
+start, generator and actions, bit for bit: the kernels are the same functions
+(:func:`lmrace.core.physics.planner_period`, :func:`lmrace.core.lidar.noisy_scan_into`), and
+each car's generator is drawn from exactly as the single car's (``num_beams`` standard
+normals per scan, nothing else).
+
+A car whose lap ended (complete, crash, timeout) is frozen: later steps skip it until it is
+reset, and its row of a step's scans is NaN. Cars can be reset one by one
+(``reset(starts, rngs, cars=...)``), as a vectorised environment needs.
+
+A step can be spread over ``workers`` threads, each taking a contiguous block of cars with
+its own scratch arrays: the compiled kernels and NumPy's normal draws (nearly all of a
+step's time) release the GIL. Threads change the speed only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from lmrace.core import physics
+from lmrace.core.collision import body_points
+from lmrace.core.config import RunConfig
+from lmrace.core.grid import OccupancyGrid
+from lmrace.core.lidar import WORK_ROWS, ScanSimulator, noisy_scan_into
+from lmrace.core.physics import (
+    A_COVERED,
+    A_LAP_TIME,
+    A_S,
+    C_DT,
+    COMPLETE,
+    CRASH,
+    L_DX,
+    L_DY,
+    L_HALF,
+    L_OX,
+    L_OY,
+    N_DYN,
+    N_PENDING,
+    PeriodArrays,
+    advance_covered,
+    planner_period,
+)
+from lmrace.core.planners.base import ScanObservation
+from lmrace.core.simulator import START_LINE_MARGIN
+from lmrace.core.timing import NULL_TIMERS, Timers
+from lmrace.core.track import TRACKER_LOST_DISTANCE, ProgressTracker, Track
+from lmrace.core.vehicle import (
+    S_V,
+    S_X,
+    S_Y,
+    S_YAW,
+    S_YAW_RATE,
+    STATE_SIZE,
+    integrator_code,
+    params_array,
+)
+
+STATUS_NAMES = ("running", "complete", "crash", "timeout", "idle")
+"""The values of :attr:`BatchStep.status`: those of ``Simulator.step``, and "idle" for a car
+never reset."""
+_RUNNING, _COMPLETE, _CRASH, _TIMEOUT, _IDLE = range(len(STATUS_NAMES))
+
+
+@njit(cache=True, nogil=True)
+def batch_period(
+    actions: np.ndarray,
+    status: np.ndarray,
+    steps: np.ndarray,
+    max_steps: int,
+    last: np.ndarray,
+    times: np.ndarray,
+    lost: np.ndarray,
+    states: np.ndarray,
+    steer_bufs: np.ndarray,
+    buf_heads: np.ndarray,
+    vehicle_params: np.ndarray,
+    body_points: np.ndarray,
+    occupied: np.ndarray,
+    tracker_points: np.ndarray,
+    tracker_arc: np.ndarray,
+    tracker_indices: np.ndarray,
+    config: np.ndarray,
+    int_config: np.ndarray,
+    lines: np.ndarray,
+    laps: np.ndarray,
+    counters: np.ndarray,
+) -> None:
+    """One planner period of every running car: :func:`lmrace.core.physics.planner_period`
+    and the lap's end as :meth:`lmrace.core.simulator.Simulator.step` decides it.
+
+    Args:
+        actions: (N, 2) steer (rad), speed (m/s) per car.
+        status: (N,) int64 status codes (:data:`STATUS_NAMES`); running cars are stepped
+            and get their new status.
+        steps: (N,) int64 planner steps since each car's reset; ``max_steps``: the step
+            that ends a running lap as a timeout.
+        last: (N, 2) the commands of the previous step, set to ``actions`` for stepped cars.
+        times: (N,) receives t = n_dyn * dt of every car (s).
+        lost: (N,) bool, receives which stepped cars left their tracker's window (their
+            progress is left to the caller, as ``Simulator.step`` does).
+        states, steer_bufs, buf_heads, tracker_indices, lines, laps, counters: per car,
+            row i as ``planner_period`` takes them, updated in place.
+        vehicle_params, body_points, occupied, tracker_points, tracker_arc, config,
+            int_config: shared by all cars.
+    """
+    dt = config[C_DT]
+    for i in range(actions.shape[0]):
+        lost[i] = False
+        if status[i] == _RUNNING:
+            steps[i] += 1
+            code = planner_period(
+                actions[i, 0], actions[i, 1], states[i], steer_bufs[i], buf_heads[i],
+                vehicle_params, body_points, occupied, tracker_points, tracker_arc,
+                tracker_indices[i], config, int_config, lines[i], laps[i], counters[i],
+            )  # fmt: skip
+            last[i, 0] = actions[i, 0]
+            last[i, 1] = actions[i, 1]
+            lost[i] = code != CRASH and counters[i, N_PENDING] == 1
+            if code == CRASH:
+                status[i] = _CRASH
+            elif code == COMPLETE:
+                status[i] = _COMPLETE
+            elif steps[i] >= max_steps:
+                status[i] = _TIMEOUT
+                laps[i, A_LAP_TIME] = counters[i, N_DYN] * dt
+        times[i] = counters[i, N_DYN] * dt
+
+
+@njit(cache=True, nogil=True)
+def batch_scan(
+    scanning: np.ndarray,
+    noisy: np.ndarray,
+    states: np.ndarray,
+    cos_beams: np.ndarray,
+    sin_beams: np.ndarray,
+    field: np.ndarray,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+    max_range: float,
+    normals: np.ndarray,
+    noise_std: float,
+    out: np.ndarray,
+    work: np.ndarray,
+    active: np.ndarray,
+) -> None:
+    """:func:`lmrace.core.lidar.noisy_scan_into` from the pose of every car ``i`` with
+    ``scanning[i]`` into ``out[i]`` (with ``normals[i]`` when ``noisy[i]``); NaN rows for the
+    others."""
+    none = np.empty(0)
+    for i in range(states.shape[0]):
+        if scanning[i]:
+            noisy_scan_into(
+                states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
+                resolution, origin_x, origin_y, max_range,
+                normals[i] if noisy[i] else none, noise_std, out[i], work, active,
+            )  # fmt: skip
+        else:
+            out[i, :] = np.nan
+
+
+@dataclass(frozen=True)
+class BatchObservation:
+    """What the N cars' planners see (row i: car i), as :class:`ScanObservation` fields.
+
+    Attributes:
+        scan: (N, num_beams) ranges (m), read-only; NaN rows for cars that did not scan.
+        speed, yaw_rate: (N,) odometry (m/s, rad/s).
+        steer_cmd, speed_cmd: (N,) the commands of the previous step (rad, m/s).
+    """
+
+    scan: np.ndarray
+    speed: np.ndarray
+    yaw_rate: np.ndarray
+    steer_cmd: np.ndarray
+    speed_cmd: np.ndarray
+
+    def car(self, i: int) -> ScanObservation:
+        """Car ``i``'s observation, as a single-car planner takes it."""
+        return ScanObservation(
+            scan=self.scan[i],
+            speed=float(self.speed[i]),
+            yaw_rate=float(self.yaw_rate[i]),
+            steer_cmd=float(self.steer_cmd[i]),
+            speed_cmd=float(self.speed_cmd[i]),
+        )
+
+
+@dataclass(frozen=True)
+class BatchStep:
+    """The result of :meth:`BatchSimulator.step` (row i: car i).
+
+    Attributes:
+        obs: the new observations (NaN scan rows for cars that are not running).
+        status: (N,) str, :data:`STATUS_NAMES`; a frozen car keeps the status its lap ended
+            with.
+        t: (N,) simulated time since each car's reset (s).
+        state: (N, 7) copies of the vehicle states (:data:`lmrace.core.vehicle.STATE_FIELDS`).
+        s: (N,) arc length of each car's projection on the centre line (m).
+        covered: (N,) centre-line distance covered since the reset, signed (m).
+        lap_time: (N,) finish time of a complete lap, end time of another ended lap (s);
+            NaN while running.
+    """
+
+    obs: BatchObservation
+    status: np.ndarray
+    t: np.ndarray
+    state: np.ndarray
+    s: np.ndarray
+    covered: np.ndarray
+    lap_time: np.ndarray
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(N, 3) x, y, yaw of the cars."""
+        return self.state[:, [S_X, S_Y, S_YAW]]
+
+
+class BatchSimulator:
+    """``n`` independent cars on one track (see the module docstring).
+
+    Args:
+        track, grid, config: as :class:`lmrace.core.simulator.Simulator`, shared by the cars.
+        n: number of cars (>= 1).
+        timers: "sim_step" per batch step (all cars together).
+        workers: threads sharing the cars (1: all in the calling thread).
+    """
+
+    def __init__(
+        self,
+        track: Track,
+        grid: OccupancyGrid,
+        config: RunConfig,
+        n: int,
+        timers: Timers = NULL_TIMERS,
+        workers: int = 1,
+    ) -> None:
+        if n < 1:
+            raise ValueError(f"a batch needs at least one car, got {n}")
+        if workers < 1:
+            raise ValueError(f"a batch needs at least one worker, got {workers}")
+        self.track, self.grid, self.config, self.n, self.timers = track, grid, config, n, timers
+        sim, veh = config.simulator, config.vehicle
+        self.scanner = ScanSimulator(grid, config.lidar)
+        self._tracker_indices = np.zeros((n, 1), dtype=np.int64)
+        self.trackers = [ProgressTracker(track, index=row) for row in self._tracker_indices]
+        self.max_steps = int(np.ceil(sim.time_limit / (sim.dt * sim.substeps) - 1e-9))
+        self._dt = float(sim.dt)
+        beams = config.lidar.num_beams
+        self._states = np.zeros((n, STATE_SIZE))
+        self._bufs = np.zeros((n, veh.steer_delay_steps))
+        self._heads = np.zeros((n, 1), dtype=np.int64)
+        self._lines = np.zeros((n, len(physics.LINE_FIELDS)))
+        self._lines[:, L_HALF] = float(track.widths.max()) + START_LINE_MARGIN
+        self._laps = np.zeros((n, len(physics.LAP_FIELDS)))
+        self._counters = np.zeros((n, len(physics.COUNTER_FIELDS)), dtype=np.int64)
+        self._lost = np.zeros(n, dtype=bool)
+        self._status_names = np.array(STATUS_NAMES)
+        self._status = np.full(n, _IDLE, dtype=np.int64)
+        self._k = np.zeros(n, dtype=np.int64)
+        self._last = np.zeros((n, 2))  # the commands of the previous step
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._normals = np.empty((n, beams))
+        blocks = [b for b in np.array_split(np.arange(n), workers) if b.size]
+        self._blocks = [(int(b[0]), int(b[-1]) + 1) for b in blocks]
+        self._scratch = [
+            (np.empty((WORK_ROWS, beams)), np.empty(beams, dtype=np.uint64)) for _ in self._blocks
+        ]
+        self._pool = ThreadPoolExecutor(len(self._blocks) - 1) if len(self._blocks) > 1 else None
+        points, arc, ds, half, length = self.trackers[0].arrays
+        constants = PeriodArrays.build(
+            dt=self._dt, substeps=sim.substeps, integrator=integrator_code(sim.integrator),
+            resolution=grid.resolution, origin=grid.origin,
+            min_cover=sim.min_lap_fraction * track.length, tracker_ds=ds, tracker_half=half,
+            length=length, lost_distance=TRACKER_LOST_DISTANCE,
+        )  # fmt: skip
+        body = body_points(veh.length, veh.width, sim.edge_points)
+        self._shared_car = (params_array(veh), body, grid.occupied, points, arc)
+        self._shared_track = (constants.config, constants.int_config)
+        self._scan_constants = self.scanner.kernel_args
+
+    # ------------------------------------------------------------------ environment API
+    def reset(
+        self,
+        starts: Sequence[float] | np.ndarray,
+        rngs: Sequence[np.random.Generator | None],
+        cars: Sequence[int] | np.ndarray | None = None,
+    ) -> BatchObservation:
+        """Place cars at rest on the centre line, each at its start arc length (m).
+
+        Args:
+            starts: one start arc length per car reset (m).
+            rngs: one scan-noise generator (or None: noise-free) per car reset.
+            cars: the cars to reset (default all, in order); the others go on.
+
+        Returns:
+            The observations of all cars: fresh scans of the reset cars, NaN rows for the
+            others (their last scans were returned by the step that took them).
+        """
+        cars = np.arange(self.n) if cars is None else np.asarray(cars, dtype=np.int64)
+        if not len(starts) == len(rngs) == len(cars):
+            raise ValueError("reset needs one start and one generator per car")
+        scanning = np.zeros(self.n, dtype=bool)
+        for i, start_s, rng in zip(cars, starts, rngs, strict=True):
+            pose = self.track.pose_at(start_s)
+            self._lines[i, L_OX], self._lines[i, L_OY] = pose[0], pose[1]
+            self._lines[i, L_DX], self._lines[i, L_DY] = np.cos(pose[2]), np.sin(pose[2])
+            self._states[i] = 0.0
+            self._states[i, S_X], self._states[i, S_Y], self._states[i, S_YAW] = pose
+            self._bufs[i] = 0.0
+            self._heads[i] = 0
+            self.trackers[i].reset(start_s)
+            self._counters[i] = 0
+            self._laps[i] = (0.0, start_s, np.nan)
+            self._status[i] = _RUNNING
+            self._k[i] = 0
+            self._last[i] = 0.0
+            self._rngs[i] = rng
+            scanning[i] = True
+        scans = np.empty((self.n, self.scanner.num_beams))
+        self._run_blocks(lambda k: self._scan_block(k, scanning[slice(*self._blocks[k])], scans))
+        scans.setflags(write=False)
+        return self._observation(scans)
+
+    def step(self, actions: np.ndarray) -> BatchStep:
+        """Hold ``actions[i]`` (steer rad, speed m/s) for one planner period on every running
+        car ``i``; the rows of frozen cars are ignored."""
+        actions = np.ascontiguousarray(actions, dtype=np.float64)
+        if actions.shape != (self.n, 2):
+            raise ValueError(f"actions must have shape ({self.n}, 2), got {actions.shape}")
+        t_step = self.timers.start()
+        times = np.empty(self.n)
+        scans = np.empty((self.n, self.scanner.num_beams))
+        self._run_blocks(self._step_block, actions, times, scans)
+        scans.setflags(write=False)
+        self.timers.stop("sim_step", t_step)
+        return BatchStep(
+            obs=self._observation(scans),
+            status=self._status_names[self._status],
+            t=times,
+            state=self._states.copy(),
+            s=self._laps[:, A_S].copy(),
+            covered=self._laps[:, A_COVERED].copy(),
+            lap_time=self._laps[:, A_LAP_TIME].copy(),
+        )
+
+    @property
+    def running(self) -> np.ndarray:
+        """(N,) bool: the cars whose lap is still running."""
+        return self._status == _RUNNING
+
+    # ------------------------------------------------------------------ blocks of cars
+    def _run_blocks(self, job, *args) -> None:
+        """``job(k, *args)`` for every block k of cars, on the worker threads."""
+        if self._pool is None:
+            job(0, *args)
+            return
+        futures = [self._pool.submit(job, k, *args) for k in range(1, len(self._blocks))]
+        job(0, *args)
+        for future in futures:
+            future.result()
+
+    def _step_block(self, k: int, actions: np.ndarray, times: np.ndarray, scans: np.ndarray):
+        """One step of block ``k``: the compiled period, relocations, noise and scans."""
+        lo, hi = self._blocks[k]
+        status = self._status[lo:hi]
+        running = status == _RUNNING
+        batch_period(
+            actions[lo:hi], status, self._k[lo:hi], self.max_steps, self._last[lo:hi],
+            times[lo:hi], self._lost[lo:hi], self._states[lo:hi], self._bufs[lo:hi],
+            self._heads[lo:hi], *self._shared_car, self._tracker_indices[lo:hi],
+            *self._shared_track, self._lines[lo:hi], self._laps[lo:hi], self._counters[lo:hi],
+        )  # fmt: skip
+        for i in lo + np.flatnonzero(self._lost[lo:hi]):  # cars that left their window
+            state = self._states[i]
+            s_now = self.trackers[i].relocate(float(state[S_X]), float(state[S_Y]))
+            advance_covered(self._laps[i], s_now, self.track.length)
+        self._scan_block(k, running & (status == _RUNNING), scans)
+
+    def _scan_block(self, k: int, scanning: np.ndarray, scans: np.ndarray) -> None:
+        """The scans of the cars of block ``k`` flagged in ``scanning`` (block-local)."""
+        lo, hi = self._blocks[k]
+        noisy = np.zeros(hi - lo, dtype=bool)
+        for j in np.flatnonzero(scanning):
+            rng = self._rngs[lo + j]
+            if rng is not None:
+                rng.standard_normal(out=self._normals[lo + j])
+                noisy[j] = True
+        cos, sin, field, res, origin_x, origin_y, max_range, noise_std = self._scan_constants
+        work, active = self._scratch[k]
+        batch_scan(
+            scanning, noisy, self._states[lo:hi], cos, sin, field, res, origin_x, origin_y,
+            max_range, self._normals[lo:hi], noise_std, scans[lo:hi], work, active,
+        )  # fmt: skip
+
+    def _observation(self, scans: np.ndarray) -> BatchObservation:
+        return BatchObservation(
+            scan=scans,
+            speed=self._states[:, S_V].copy(),
+            yaw_rate=self._states[:, S_YAW_RATE].copy(),
+            steer_cmd=self._last[:, 0].copy(),
+            speed_cmd=self._last[:, 1].copy(),
+        )

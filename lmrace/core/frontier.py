@@ -1,0 +1,118 @@
+"""Best safe settings on physical friction: ``lmrace frontier``.
+
+With the saturating tyres (``vehicle.tyre: saturating``) the road's friction
+(``vehicle.mu``) is a physical limit: a planner that drives harder than the road allows
+slides off. Every planner has its own aggressiveness knob (:data:`KNOBS`: the friction its
+speed profile assumes, the lateral acceleration of FTG's speed rule, a speed scale of a
+learned policy). For each road friction, :func:`frontier_requests` sweeps that knob over
+tracks x seeds x laps (:mod:`lmrace.core.sweep`) and :func:`best_settings` picks, per
+planner and track, the fastest setting that completes *every* lap: the planner's best safe
+lap time, with the lateral acceleration it drove at.
+
+:func:`physical_limit` is the reference: a flying lap of the minimum-curvature raceline of
+the track, its speed profile planned at the road's friction (tyre limits mu g each way):
+the time the track allows a car that plans perfectly on that path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lmrace.core.sweep import RunRequest, sweep_requests, sweep_seeds
+
+SATURATING = ("vehicle.tyre=saturating",)
+"""The override every frontier run carries."""
+
+
+@dataclass(frozen=True)
+class Knob:
+    """A planner's aggressiveness parameter and the values a frontier tries by default.
+
+    Attributes:
+        key: the dotted parameter (``planner.mu``).
+        values: the default settings, as ``--set`` right-hand sides, mildest first.
+    """
+
+    key: str
+    values: tuple[str, ...]
+
+
+KNOBS: dict[str, Knob] = {
+    "local-two-stage": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
+    "global-two-stage": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
+    "local-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
+    "global-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
+    "ftg": Knob("planner.lateral_accel", ("5.0", "6.5", "8.0", "9.5", "11.53", "13.0")),
+    "td3": Knob("planner.speed_scale", ("0.7", "0.8", "0.9", "1.0")),
+    "sac": Knob("planner.speed_scale", ("0.7", "0.8", "0.9", "1.0")),
+}
+"""Each planner's aggressiveness knob."""
+
+
+def frontier_requests(
+    planner: str,
+    maps: Sequence[str],
+    road_mu: float,
+    values: Sequence[str] | None = None,
+    seeds: int = 5,
+    laps: int = 5,
+    base_seed: int = 12345,
+    overrides: Sequence[str] = (),
+) -> tuple[str, list[RunRequest]]:
+    """The runs of one planner's frontier at one road friction: (knob key, requests)."""
+    knob = KNOBS[planner]
+    grid = [(knob.key, list(values or knob.values))]
+    road = (*SATURATING, f"vehicle.mu={road_mu!r}", *overrides)
+    return knob.key, sweep_requests(planner, maps, grid, sweep_seeds(base_seed, seeds), laps, road)
+
+
+def best_settings(rows: Sequence[Mapping[str, object]], key: str) -> list[dict[str, object]]:
+    """Per (planner, map): the setting of ``key`` with the smallest mean lap time among those
+    whose every run completed every lap (``rows``: :func:`lmrace.core.sweep.summary_rows`).
+
+    Returns:
+        One row per (planner, map): ``setting`` (None when no setting was safe), its lap time
+        (mean over the seeds' mean lap times), lateral acceleration p99 and the laps it drove.
+    """
+    best = []
+    groups: dict[tuple[str, str], list[Mapping[str, object]]] = {}
+    for row in rows:
+        groups.setdefault((str(row["planner"]), str(row["map"])), []).append(row)
+    for (planner, map_name), group in sorted(groups.items()):
+        settings: dict[str, list[Mapping[str, object]]] = {}
+        for row in group:
+            settings.setdefault(str(row[key]), []).append(row)
+        safe = []
+        for value, runs in settings.items():
+            laps = sum(int(r["laps"]) for r in runs)  # type: ignore[arg-type]
+            done = sum(int(r["completed"]) for r in runs)  # type: ignore[arg-type]
+            if laps and done == laps and not any(r["error"] for r in runs):
+                time = float(np.mean([float(r["lap_time_s"]) for r in runs]))  # type: ignore[arg-type]
+                a_y = float(np.median([float(r["lat_acc_p99_mps2"]) for r in runs]))  # type: ignore[arg-type]
+                safe.append((time, value, a_y, laps))
+        if safe:
+            time, value, a_y, laps = min(safe)
+            best.append({"planner": planner, "map": map_name, "setting": value,
+                         "lap_time_s": time, "lat_acc_p99_mps2": a_y, "laps": laps})  # fmt: skip
+        else:
+            best.append({"planner": planner, "map": map_name, "setting": None,
+                         "lap_time_s": math.nan, "lat_acc_p99_mps2": math.nan,
+                         "laps": 0})  # fmt: skip
+    return best
+
+
+def physical_limit(track, road_mu: float, vehicle=None) -> float:
+    """The flying-lap time of the track's minimum-curvature raceline planned at the road's
+    friction: tyre limits a_x = a_y = g at mu = 1, scaled by ``road_mu``; the motor's a_max;
+    the planners' speed cap (v_max 8 m/s), so it bounds what they can do (s)."""
+    from lmrace.core.config import VehicleParams
+    from lmrace.core.speed import SpeedParams
+    from lmrace.core.trajopt import RacelineParams, compute_raceline
+
+    car = vehicle or VehicleParams()
+    speed = SpeedParams(mu=road_mu, ax_max=car.g, ay_max=car.g, a_machine=car.a_max)
+    return compute_raceline(track, RacelineParams(speed=speed)).lap_time_closed

@@ -1,0 +1,61 @@
+"""The frontier: best safe settings on saturating tyres, and the physical limit."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+
+from lmrace.core.frontier import KNOBS, best_settings, frontier_requests, physical_limit
+from lmrace.core.maps import BUNDLED_MAPS_DIR, load
+
+
+def row(setting, seed, laps, completed, time, a_y=9.0, planner="p", map_name="m"):
+    return {"planner.mu": setting, "planner": planner, "map": map_name, "seed": seed,
+            "laps": laps, "completed": completed, "lap_time_s": time,
+            "lat_acc_p99_mps2": a_y, "error": ""}  # fmt: skip
+
+
+def test_the_best_safe_setting_is_the_fastest_that_completes_every_lap():
+    rows = [
+        row("0.5", 1, 5, 5, 20.0), row("0.5", 2, 5, 5, 20.2),
+        row("0.7", 1, 5, 5, 18.0), row("0.7", 2, 5, 5, 18.4, a_y=11.0),
+        row("0.9", 1, 5, 5, 16.0), row("0.9", 2, 5, 4, 16.5),  # one crash: not safe
+    ]  # fmt: skip
+    (best,) = best_settings(rows, "planner.mu")
+    assert best["setting"] == "0.7"
+    assert best["lap_time_s"] == pytest.approx(18.2) and best["laps"] == 10
+    assert best["lat_acc_p99_mps2"] == pytest.approx(10.0)
+    (none,) = best_settings([row("0.9", 1, 5, 3, 16.0)], "planner.mu")
+    assert none["setting"] is None and math.isnan(none["lap_time_s"])
+
+
+def test_every_run_of_a_frontier_has_saturating_tyres_at_the_road_friction():
+    key, requests = frontier_requests("ftg", ["a", "b"], 0.7, seeds=5, laps=5)
+    assert key == KNOBS["ftg"].key
+    assert len(requests) == len(KNOBS["ftg"].values) * 2 * 5
+    assert all({"vehicle.tyre=saturating", "vehicle.mu=0.7"} <= set(r.overrides)
+               for r in requests)  # fmt: skip
+
+
+def test_the_physical_limit_grows_as_the_road_gets_slippery():
+    track = load("lmr1", [BUNDLED_MAPS_DIR]).track
+    dry, wet = physical_limit(track, 1.0), physical_limit(track, 0.5)
+    assert 5.0 < dry < wet < 60.0
+
+
+def test_frontier_end_to_end_on_a_small_grid(tmp_path):
+    out = tmp_path / "frontier"
+    proc = subprocess.run(
+        [sys.executable, "-m", "lmrace", "frontier", "-p", "ftg", "--maps", "lmr1",
+         "--values", "6.5,11.53", "--seeds", "1", "--laps", "1", "--road-mu", "0.7",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    text = (out / "frontier.md").read_text()
+    assert "| 0.7 | ftg | lmr1 |" in text
+    assert (out / "frontier_lmr1_mu0.7.png").read_bytes()[:4] == b"\x89PNG"
+    assert len((out / "frontier.csv").read_text().splitlines()) == 1 + 2
