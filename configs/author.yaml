@@ -23,6 +23,12 @@ planners:
     steer_cap_accel: 11.772   # sqrt(f g L / tan|delta|) with f = 1.2 (ART)
     speed_preview: 0.0        # the speed command read at the car
     join_distance: 0.0        # steer straight onto the raceline from the start
+    pf:                       # his particle filter (with planner.localisation=pf)
+      beam_angles: author       # beams 24 j modelled at -2.35 + j 4.7/44 rad (0.10 rad off)
+      turn_rate: steering       # yaw rate v tan(delta) / L from the commanded steering
+      motion_std: [0.05, 0.05, 0.05]  # isotropic motion noise per period
+      resample_threshold: 1.0   # resampled every step
+      lost_steps: 0             # no recovery
   ftg:
     gap_rule: leftmost        # the first wide-enough gap from the left, not the best
     obstacle_range: 0.0       # only the bubble makes obstacles

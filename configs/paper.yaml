@@ -11,5 +11,17 @@ planners:
     mu: 0.6            # friction the local speed profile assumes (LocalMapPP_mu60)
   global-two-stage:
     mu: 0.7            # friction of the offline raceline's speed profile (FullStackPP_mu70)
+    localisation: pf   # "full stack": the pose of a particle filter on the scan, not the true one
+    pf:
+      particles: 100   # the paper's filter: 100 particles ...
+      beams: 45        # ... scoring 45 of the 1080 beams
+  global-mpcc:
+    mu: 0.7            # friction bound of the MPCC on the centre line (FullStackMPCC3_mu70)
+    localisation: pf   # full stack, as the global two-stage planner
+    pf:
+      particles: 100
+      beams: 45
+  local-mpcc:
+    mu: 0.6            # friction bound of the MPCC on the local map (LocalMPCC_mu60)
   centreline-pp:
     speed: 3.0         # the local-map study's reference driver (run id c1)

@@ -16,4 +16,12 @@ runs:
     set: [planner.mu=0.6]
   - planner: global-two-stage
     set: [planner.mu=0.7]
+  - planner: global-mpcc
+    set: [planner.mu=0.7]
+  - planner: global-mpcc
+    set: [planner.mu=0.6]
+  - planner: local-mpcc
+    set: [planner.mu=0.6]
+  - planner: local-mpcc
+    set: [planner.mu=0.7]
   - planner: ftg

@@ -228,9 +228,12 @@ def _lap_figure(planner: str, circuit):
 
 def _plan_figure(result, circuit, out_dir: Path) -> None:
     """``local_plans.npz`` and ``.png`` for a planner with plan snapshots (two plans it
-    made during lap 0)."""
+    made during lap 0), or ``localisation.png`` for a particle filter's snapshots."""
     from lmrace.core.report.figures import plan_panels, plot_local_plans, save_plan_panels
+    from lmrace.core.report.localisation import write_localisation_figure
 
+    if write_localisation_figure(result, circuit, out_dir) is not None:
+        return  # the snapshots are a particle filter's (planner.localisation: pf)
     panels = plan_panels(result.laps[0])
     if panels:
         save_plan_panels(panels, out_dir / "local_plans.npz")

@@ -181,7 +181,9 @@ def lookahead_point(
         idx = (index + np.arange(min(span, n_seg))) % n_seg
     else:
         idx = np.arange(index, min(index + span, n_seg))
+    scanned = 0
     while True:
+        scanned += idx.size
         p0, d = start[idx], direction[idx]
         rel = p0 - c
         a = seg.len2[idx]
@@ -197,7 +199,7 @@ def lookahead_point(
             k = int(np.argmax(ok))
             tk = float(root[k])
             return p0[k] + tk * d[k], int(idx[k]), tk
-        covered = idx.size >= n_seg if closed else idx[-1] >= n_seg - 1
+        covered = scanned >= n_seg if closed else idx[-1] >= n_seg - 1
         if covered:
             break
         more = np.arange(idx[-1] + 1, idx[-1] + 1 + span)

@@ -14,8 +14,14 @@
    raceline. After a reset the car first tracks an open path from its position that
    blends into the raceline over ``join_distance`` (offset × ½(1 + cos(π d/D)) along the
    raceline), then switches to the raceline.
-3. **Tracking** with the pose of the observation (``localisation: "true"``, the true pose;
-   a particle filter is a later addition): pure pursuit (:mod:`lmrace.core.control`) with
+3. **Localisation** (``localisation``): ``true``, the simulator's pose, or ``pf``, the
+   estimate of a particle filter on the scan and odometry (:mod:`lmrace.core.localisation`
+   through :mod:`lmrace.core.planners.pose`, parameters in ``planner.pf``), the paper's
+   "full stack". The filter is told only each lap's start pose, as the paper's was; it
+   runs under the timer section ``localisation``, and each lap reports its position error
+   (``pf_err_mean_m``, ``pf_err_p99_m``, ``pf_err_max_m``, through :meth:`metrics`) and
+   its re-initialisations (``pf_reinits``).
+4. **Tracking** of that pose: pure pursuit (:mod:`lmrace.core.control`) with
    the lookahead l_d = 0.6 + 0.0875 v (the author's ART values 0.6 + 0.7 v/8), steering
    clipped to ±0.4 rad, speed = the profile at the nearest raceline point or, where the
    profile rises, where the car will be ``speed_preview`` seconds later (a feed-forward
@@ -42,6 +48,13 @@ from lmrace.core.config import PlannerConfig
 from lmrace.core.control import PurePursuit, PurePursuitParams
 from lmrace.core.paths import user_cache_dir
 from lmrace.core.planners.base import Action, MapObservation, PlannerContext, PlannerSpec
+from lmrace.core.planners.pose import (
+    LocalisationOptions,
+    LocalisationSnapshot,
+    PoseSource,
+    TruePose,
+    make_pose_source,
+)
 from lmrace.core.speed import SpeedLimits
 from lmrace.core.timing import NULL_TIMERS, Timers
 from lmrace.core.track import Track
@@ -62,7 +75,7 @@ CACHE_SUBDIR = "racelines"
 
 
 @dataclass(frozen=True)
-class GlobalTwoStageConfig(SpeedLimits, PlannerConfig):
+class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
     """Parameters of ``global-two-stage`` (the paper author's global values by default)."""
 
     mu: float = 0.7
@@ -114,17 +127,11 @@ class GlobalTwoStageConfig(SpeedLimits, PlannerConfig):
     the simulator's speed loop lags by 1/k_p = v_max / (10 a_max) = 20 / 95.1 = 0.21 s when
     accelerating, so the car then follows the planned acceleration (author: 0, which
     loses ~4 % against the plan)."""
-    localisation: Literal["true", "pf"] | bool = "true"
-    """Pose source: "true" (the simulator's pose). YAML's bare ``true`` is accepted."""
     cache_dir: str | None = None
     """Raceline cache folder; None: platformdirs.user_cache_dir("lmrace")/racelines."""
 
     def __post_init__(self) -> None:
-        if self.localisation is True:
-            object.__setattr__(self, "localisation", "true")
-        if self.localisation == "pf" or self.localisation is False:
-            raise ValueError("localisation: only 'true' is available (no particle filter yet)")
-        problems = self.check_limits()
+        problems = self.check_limits() + self.check_localisation()
         if self.lookahead_const <= 0 or self.wheelbase <= 0:
             problems.append("lookahead_const and wheelbase must be > 0")
         if problems:
@@ -236,7 +243,8 @@ def load_or_compute_raceline(
 
 
 class GlobalTwoStage:
-    """Pure pursuit on the offline raceline of the known track, with the observed pose."""
+    """Pure pursuit on the offline raceline of the known track, with the pose of ``localiser``
+    (default: the observed, true pose)."""
 
     needs_map: ClassVar[bool] = True
 
@@ -246,10 +254,12 @@ class GlobalTwoStage:
         track: Track,
         timers: Timers = NULL_TIMERS,
         cache_dir: Path | None = None,
+        localiser: PoseSource | None = None,
     ) -> None:
         self.config = config
         self.track = track
         self.timers = timers
+        self.localiser: PoseSource = TruePose() if localiser is None else localiser
         with timers.section("raceline"):
             raceline, cached, fallback = load_or_compute_raceline(
                 track, config.raceline_params(), cache_dir
@@ -263,6 +273,7 @@ class GlobalTwoStage:
         self.reset()
 
     def reset(self) -> None:
+        self.localiser.reset()
         self.pursuit.reset()
         self._join: PurePursuit | None = None
         self._join_end = 0
@@ -294,8 +305,8 @@ class GlobalTwoStage:
         self._join_end = k_blend
 
     def plan(self, obs: MapObservation) -> Action:
+        pose = self.localiser.pose(obs)
         with self.timers.section("planning"):
-            pose = np.asarray(obs.pose, dtype=float)
             if self._fresh:
                 self._start_join(pose)
             if self._join is not None:
@@ -307,13 +318,22 @@ class GlobalTwoStage:
         return Action(steer=steer, speed=speed)
 
     def stats(self) -> dict[str, int]:
-        return {"raceline_fallback": int(self.fallback)}
+        return {"raceline_fallback": int(self.fallback), **self.localiser.stats()}
+
+    def metrics(self) -> dict[str, float]:
+        """Per-lap float metrics for ``laps.csv``: the localisation error with ``pf``."""
+        return self.localiser.metrics()
+
+    def snapshot(self) -> LocalisationSnapshot | None:
+        """The particle filter after this step (``pf``), for the localisation figure."""
+        return self.localiser.snapshot()
 
 
 def _factory(ctx: PlannerContext) -> GlobalTwoStage:
     cfg: GlobalTwoStageConfig = ctx.config.planner  # type: ignore[assignment]
     cache = Path(cfg.cache_dir).expanduser() if cfg.cache_dir else user_cache_dir(CACHE_SUBDIR)
-    return GlobalTwoStage(cfg, ctx.track, ctx.timers, cache_dir=cache)
+    localiser = make_pose_source(cfg, ctx)
+    return GlobalTwoStage(cfg, ctx.track, ctx.timers, cache_dir=cache, localiser=localiser)
 
 
 SPEC = PlannerSpec(
@@ -321,5 +341,5 @@ SPEC = PlannerSpec(
     planner_cls=GlobalTwoStage,
     config_cls=GlobalTwoStageConfig,
     factory=_factory,
-    summary="Offline minimum-curvature raceline + speed profile, pure pursuit (true pose)",
+    summary="Offline minimum-curvature raceline + speed profile, pure pursuit (true or PF pose)",
 )
