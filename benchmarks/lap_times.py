@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import ROOT, track_folders
-from lmrace.core.sweep import RunRequest, load_experiment, run_grid
 from lmrace.core.report.paper import paper_lap_time
 from lmrace.core.results import read_run
+from lmrace.core.sweep import RunRequest, load_experiment, run_grid
 
 
 def summary(folders: list[Path]) -> list[str]:

@@ -7,6 +7,9 @@ so every command calls :func:`check_stop` after each planner step and around its
 and the process exits 130 if a request is still pending at the end. The console script
 installs the handlers before it imports anything else (:mod:`lmrace.entry`). SIGINT is
 handled even when the process was started with it ignored (a background job of a script).
+Once the command has returned, :func:`finish` ignores both signals: the exit takes
+milliseconds, and a signal in the interpreter's teardown (which restores the default
+handlers) would otherwise end a finished run with a signal status instead of its code.
 
 Only the process entry point uses this module: the library (``lmrace.core``) never
 touches signals; it only lets KeyboardInterrupt through.
@@ -40,6 +43,12 @@ def install() -> None:
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     sys.unraisablehook = _unraisable(sys.unraisablehook)
+
+
+def finish() -> None:
+    """The command has returned: ignore SIGINT and SIGTERM while the process exits."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def stop_requested() -> bool:

@@ -9,9 +9,9 @@ import pytest
 
 from lmrace.core.config import ConfigError, load_layers, read_yaml
 from lmrace.core.experiment import resolve_config, run_race
-from lmrace.core.sweep import load_experiment
 from lmrace.core.maps import find_track, load_circuit
 from lmrace.core.planners.registry import planner_registry, planner_spec
+from lmrace.core.sweep import load_experiment
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 FILES = sorted(CONFIGS.glob("*.yaml"))

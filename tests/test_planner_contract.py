@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import subprocess
 import sys
 import tempfile
 import textwrap
 from dataclasses import dataclass
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -40,7 +42,21 @@ def circuit():
 def config_of(spec):
     names = {f.name for f in dataclasses.fields(spec.config_cls)}
     overrides = [f"planner.cache_dir={CACHE}"] if "cache_dir" in names else []
+    if "model" in names:  # a learned planner races a policy file: an untrained one will do
+        overrides.append(f"planner.model={untrained_policy(spec.name)}")
     return resolve_config(spec, None, overrides)
+
+
+@functools.cache
+def untrained_policy(algo):
+    """The policy file of a 1-step ``lmrace train`` run (before any update) of ``algo``."""
+    from lmrace.core.rl.train import load_settings, train, write_training
+
+    circuit = load_circuit(find_track("lmr1", [BUNDLED_MAPS_DIR]))
+    settings = load_settings(algo, 1, 0, overrides=["env.reward.kind=progress", "select.every=0"])
+    folder = Path(CACHE) / algo
+    write_training(train(circuit, settings), folder, figures=False)
+    return folder / "policy.zip"
 
 
 def test_the_paper_planners_are_registered():

@@ -67,11 +67,11 @@ def _root(
 
 
 def _register_commands() -> None:
-    from lmrace.cli import extract, race, raceline, report
+    from lmrace.cli import extract, race, raceline, report, train
     from lmrace.cli import maps as maps_cli
 
     app.add_typer(maps_cli.app, name="maps", help="Find, show, fetch and generate tracks.")
-    for module in (race, extract, raceline, report):
+    for module in (race, extract, raceline, report, train):
         module.register(app)
 
 
@@ -96,7 +96,10 @@ def main() -> None:
     if not sys.warnoptions:
         warnings.simplefilter("ignore")
     try:
-        app()
+        try:
+            app()
+        finally:
+            interrupts.finish()  # the work is done: the exit itself is not interrupted
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 0
     except KeyboardInterrupt:  # outside a command (while importing, parsing, ...)

@@ -131,13 +131,6 @@ def progress_bar(unit: str):
     )
 
 
-def check_out_dir(path: Path) -> Path:
-    """``path`` as an output folder: refuse a file in its place before any work is done."""
-    if path.exists() and not path.is_dir():
-        raise LmraceError(f"--out {path}: exists and is not a folder")
-    return path
-
-
 def folder_mode(force: bool, resume: bool) -> str:
     """``new``, ``force`` or ``resume`` from the two flags (both: an error)."""
     if force and resume:

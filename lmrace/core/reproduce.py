@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -152,26 +152,32 @@ def _train(plan, out, track_folders, notify, outcome, command) -> dict[str, Path
     if not section:
         return {}
     try:
-        from lmrace.core.rl import require_rl
+        from lmrace.core.rl import MissingExtraError, require_rl
 
         require_rl()
-    except Exception as exc:  # the learning extra is optional: say so and carry on
+    except MissingExtraError as exc:  # the learning extra is optional: say so and carry on
         outcome.skipped.append(f"training: {exc}")
         return {}
     from lmrace.core.maps import load
     from lmrace.core.rl.train import POLICY_FILE, load_settings, train, write_training
+    from lmrace.core.runs import circuit_digest, prepare_folder, source_version
 
     circuit = load(str(section.get("map", "gbr")), track_folders)
     policies = {}
     for algo in section.get("algos", LEARNED):
         settings = load_settings(algo, int(section.get("steps", 60000)),
-                                 int(section.get("seed", 12345)), None, [])  # fmt: skip
+                                 int(section.get("seed", 12345)),
+                                 overrides=list(section.get("set") or []))  # fmt: skip
         folder = out / TRAIN_DIR / f"{algo}_{circuit.name}"
-        fingerprint = _fingerprint({"settings": settings, "track": circuit.name})
+        fingerprint = _fingerprint(
+            {"settings": asdict(settings), "track": circuit_digest(circuit),
+             "version": source_version()}
+        )  # fmt: skip
         if _finished(folder, fingerprint) and (folder / POLICY_FILE).is_file():
             outcome.reused.append(str(folder))
         else:
             notify(f"training {algo} on {circuit.name} ({settings.steps} steps)")
+            prepare_folder(folder, "force" if folder.exists() else "new", "", 0)
             result = train(circuit, settings)
             write_training(result, folder, command=command, fingerprint=fingerprint)
         policies[algo] = folder / POLICY_FILE

@@ -209,6 +209,7 @@ def plot_aggressiveness(summary: pd.DataFrame, out: Path) -> Path:
     ax.set_xlabel("lateral acceleration p99 (m/s^2, median over the laps)")
     ax.set_ylabel("lap time / mean of the planners on the track")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+    if colours:  # no completed lap: an empty chart, no legend
+        ax.legend(fontsize=8, ncol=2)
     ax.set_title("How hard each planner drives for its lap time")
     return _save(fig, out)
