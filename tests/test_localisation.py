@@ -9,7 +9,7 @@ import tempfile
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lmrace.core.config import ConfigError, LidarConfig
@@ -98,6 +98,7 @@ def test_weighted_pose_takes_the_circular_mean_and_the_mode():
     log_weights=st.lists(st.floats(-1e6, 50.0), min_size=1, max_size=300),
     u=st.floats(0.0, 1.0, exclude_max=True),
 )
+@example(log_weights=[0.0, 0.0, 0.0], u=0.9999999999999998)  # (u + 2) / 3 rounds to 1.0
 def test_systematic_resampling_keeps_the_count_and_the_proportions(log_weights, u):
     weights = normalised_weights(np.array(log_weights))
     assert weights.sum() == pytest.approx(1.0)

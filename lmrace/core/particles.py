@@ -43,7 +43,8 @@ def systematic_resample(weights: np.ndarray, u: float, count: int | None = None)
     n = weights.shape[0] if count is None else int(count)
     cumulative = np.cumsum(weights)
     cumulative[-1] = 1.0  # guard against rounding: every point lands on a particle
-    return np.searchsorted(cumulative, (u + np.arange(n)) / n, side="right")
+    points = (u + np.arange(n)) / n  # (u + N - 1) / N rounds to 1.0 when u is near 1
+    return np.minimum(np.searchsorted(cumulative, points, side="right"), weights.shape[0] - 1)
 
 
 def weighted_pose(
