@@ -9,8 +9,9 @@ Usage::
 
     .venv/bin/python benchmarks/bench_localmap.py [--copies 400] [--reference DIR]
 
-Target (this 2-core machine): median < 1.0 ms and p99 < 3 ms per scan; the author's
-extraction takes ~6.5 ms median.
+Target (this 2-core machine): median < 0.5 ms and p99 < 3 ms per scan; the author's
+extraction takes ~6.5 ms median. The last row times the local planner's own thresholds
+(``PLANNER_LOCALMAP``: measured projection width, ``w_max`` 3 m).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from lmrace.core.config import LidarConfig
-from lmrace.core.localmap import DEFAULT_PARAMS, extract
+from lmrace.core.localmap import DEFAULT_PARAMS, LocalMapParams, extract
+from lmrace.core.planners.local_two_stage import PLANNER_LOCALMAP
 
 NOISE_STD = LidarConfig().noise_std
 WARMUP = 50
@@ -58,14 +60,16 @@ def adversarial(copies: int, n: int, rng: np.random.Generator) -> list[np.ndarra
     return out
 
 
-def time_scans(scans: list[np.ndarray], angles: np.ndarray) -> np.ndarray:
+def time_scans(
+    scans: list[np.ndarray], angles: np.ndarray, params: LocalMapParams = DEFAULT_PARAMS
+) -> np.ndarray:
     """Per-call wall time of ``extract`` over ``scans`` (ms), after a warm-up."""
     for r in scans[:WARMUP]:
-        extract(r, angles, DEFAULT_PARAMS)
+        extract(r, angles, params)
     times = np.empty(len(scans))
     for i, r in enumerate(scans):
         t0 = time.perf_counter_ns()
-        extract(r, angles, DEFAULT_PARAMS)
+        extract(r, angles, params)
         times[i] = (time.perf_counter_ns() - t0) / 1e6
     return times
 
@@ -103,6 +107,7 @@ def main() -> None:
     report("perturbed copies", time_scans(realistic, angles))
     report("reference + perturbed", time_scans(reference + realistic, angles))
     report("adversarial (random)", time_scans(attack, angles))
+    report("perturbed, planner params", time_scans(realistic, angles, PLANNER_LOCALMAP))
     print(f"perturbed maps: {empty} empty, length {lengths.mean():.2f} +- {lengths.std():.2f} m")
 
 

@@ -14,17 +14,19 @@ Sections:
    centre-line pin (±0.05 m) and with the car-anchored start (exact pin at the car).
    Median / p95 per solve, set-up excluded, build + update + solve included, and the
    median / max ADMM iterations per solve.
-3. **Dense against sparse per N** (what ``MinCurvParams.dense_max_points`` rests on):
+3. **DAQP against OSQP** on the local planner's own QP (car-anchored, heading pinned,
+   ridge 0.01): median / p99 / max per solve and the largest difference in α.
+4. **Dense against sparse per N** (what ``MinCurvParams.dense_max_points`` rests on):
    consecutive local maps of gbr (or the first map) with N points (longer pieces at the
    same spacing), solved by the reduced dense OSQP form (warm: one cached solver for the
    sequence; cold: a fresh solver per problem, set-up included) and by Clarabel on the
    sparse formulation. Median per solve.
-4. **Linearisation error** of the raceline QP on aut/esp/gbr with and without the
+5. **Linearisation error** of the raceline QP on aut/esp/gbr with and without the
    centre-line smoothing pass, on the nominal corridor and on the file widths
    (what the smoothing step of :mod:`lmrace.core.trajopt` rests on).
-5. **Speed profile**: closed ~1200 points and open 28 points, numba against a pure-Python
+6. **Speed profile**: closed ~1200 points and open 28 points, numba against a pure-Python
    loop of the same passes.
-6. **Planned lap times** at μ 0.6 and 0.7: the project's default pipeline (consistent
+7. **Planned lap times** at μ 0.6 and 0.7: the project's default pipeline (consistent
    cost, periodic profile) and the author's settings (TPH cost, open estimate), against
    the reference method's published numbers; and the lap-time cost of feeding the speed
    profile the raceline spline's exact curvature instead of the numerical one
@@ -186,6 +188,51 @@ def open_solves(tracks: dict[str, Track]) -> None:
             )
 
 
+def daqp_vs_osqp(tracks: dict[str, Track]) -> None:
+    """The local planner's QP (car-anchored, heading pinned, ridge 0.01) on consecutive
+    local maps, by each reduced-form backend: time per solve and the largest difference."""
+    print("\n== open local QP: DAQP (dual active set) against OSQP (ADMM + exact step) ==")
+    print(
+        f"{'map':5s} {'backend':8s} {'solves':>6s} {'median':>9s} {'p99':>9s} {'max':>9s}"
+        f" {'fails':>5s} {'max |d alpha| vs osqp':>22s}"
+    )
+    for name, track in tracks.items():
+        problems = [anchor_reference(pts, w) for pts, w in local_sequence(track)]
+        alphas: dict[str, list[np.ndarray | None]] = {}
+        for backend in ("osqp", "daqp"):
+            solver = MinCurvSolver(replace(LOCAL, ridge=0.01, backend=backend))
+            for pts, w in problems[:3]:  # set-up of the OSQP instances
+                try:
+                    solver.solve(pts, w, pin_start=True, start_heading=0.0)
+                except TrajoptError:
+                    pass
+            times, out = [], []
+            for pts, w in problems:
+                t = time.perf_counter()
+                try:
+                    res = solver.solve(pts, w, pin_start=True, start_heading=0.0)
+                except TrajoptError:
+                    out.append(None)
+                    continue
+                times.append(time.perf_counter() - t)
+                out.append(res.alpha)
+            alphas[backend] = out
+            ms = np.asarray(times) * 1e3
+            diff = "-"
+            if backend != "osqp":
+                pairs = [
+                    (a, b)
+                    for a, b in zip(out, alphas["osqp"], strict=True)
+                    if a is not None and b is not None
+                ]
+                diff = f"{max(np.abs(a - b).max() for a, b in pairs):.1e} m"
+            print(
+                f"{name:5s} {backend:8s} {len(problems):6d} {np.median(ms):6.3f} ms "
+                f"{np.percentile(ms, 99):6.3f} ms {ms.max():6.2f} ms "
+                f"{sum(a is None for a in out):5d} {diff:>22s}"
+            )
+
+
 def dense_vs_sparse(tracks: dict[str, Track]) -> None:
     name = "gbr" if "gbr" in tracks else next(iter(tracks))
     print(
@@ -341,6 +388,7 @@ def main() -> None:
     min_curvature(*local_sequence(tracks[next(iter(tracks))])[0], closed=False)  # numba cache
     closed_solves(tracks, repeat)
     open_solves(tracks)
+    daqp_vs_osqp(tracks)
     dense_vs_sparse(tracks)
     linearisation_errors(tracks)
     speed_timing(tracks)

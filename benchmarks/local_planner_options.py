@@ -1,30 +1,44 @@
-"""The local planner's end-speed and start-speed choices, raced on the paper's tracks.
+"""The local planner's options, each switched off or changed alone, raced on a few tracks.
 
-    LMRACE_MAPS=<tracks folder> python benchmarks/local_planner_options.py
+    LMRACE_MAPS=<tracks folder> python -m benchmarks.local_planner_options [--maps aut,esp,gbr]
 
-Lap 0 of ``local-two-stage`` at mu 0.6 on aut, esp and gbr with each ``end_speed``
-(``corner``, lmrace's default; ``free``, the author's v_max at the end of the visible map;
-``stop``) and with ``start_speed: measured``; prints lap time, status and the lateral
-acceleration p99 each choice drove at.
+Lap 0 of ``local-two-stage`` at mu 0.6 (``--mu``) with lmrace's defaults, then with one
+option changed at a time (the end-speed condition, the start anchor, the consistency
+term, the map memory, the planner's local-map thresholds, the speed-command filter and
+headroom, the lookahead, the curvature the profile brakes for) and with every author
+switch of ``configs/author.yaml``. Prints, per track: lap time (s), status, lateral
+acceleration p99 (m/s^2), and the mean steering (mrad) and speed (m/s) command change per
+step: what each choice buys and what it costs.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from benchmarks.common import circuit
+from benchmarks.common import ROOT, circuit
 from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.planners.registry import planner_spec
 from lmrace.core.results import lap_metrics
 
 VARIANTS = {
-    "end_speed corner (default)": [],
+    "defaults": [],
     "end_speed free (author)": ["planner.end_speed=free"],
     "end_speed stop": ["planner.end_speed=stop"],
-    "start_speed measured": [
-        "planner.start_speed=measured", "planner.preview_const=0.4", "planner.preview_speed=0.1",
+    "start_anchor car_position": ["planner.start_anchor=car_position"],
+    "consistency_weight 0": ["planner.consistency_weight=0"],
+    "map_memory off": ["planner.map_memory=false"],
+    "w_max 2.5, nominal width": [
+        "planner.localmap.w_max=2.5", "planner.localmap.width_source=nominal",
     ],
+    "speed_filter 0": ["planner.speed_filter=0"],
+    "speed_headroom 0": ["planner.speed_headroom=0"],
+    "lookahead 0.3 + 0.2 v (author)": [
+        "planner.lookahead_const=0.3", "planner.lookahead_speed=0.2",
+    ],
+    "profile_curvature spline": ["planner.profile_curvature=spline"],
+    "qp_solver osqp": ["planner.qp_solver=osqp"],
 }  # fmt: skip
+AUTHOR = "configs/author.yaml"
 
 
 def main() -> None:
@@ -34,17 +48,24 @@ def main() -> None:
     args = parser.parse_args()
     spec = planner_spec("local-two-stage")
     maps = args.maps.split(",")
-    print(f"local-two-stage, lap 0, mu {args.mu:g}: lap time (s) / status / a_y p99 (m/s^2)")
-    print(f"{'variant':30s}" + "".join(f"{m:>24s}" for m in maps))
-    for name, sets in VARIANTS.items():
+    print(
+        f"local-two-stage, lap 0, mu {args.mu:g}: lap time (s) status / a_y p99 (m/s^2) / "
+        "steer change (mrad) / speed change (m/s) per step"
+    )
+    print(f"{'variant':32s}" + "".join(f"{m:>36s}" for m in maps))
+    variants = {**{k: (None, v) for k, v in VARIANTS.items()}, AUTHOR: (ROOT / AUTHOR, [])}
+    for name, (config_file, sets) in variants.items():
         cells = []
         for m in maps:
-            cfg = resolve_config(spec, None, [f"planner.mu={args.mu}", *sets])
+            cfg = resolve_config(spec, config_file, [f"planner.mu={args.mu}", *sets])
             result = run_race(circuit(m), spec, cfg, 1)
             log = result.laps[0]
-            a_y = lap_metrics(log.trace, result.period)["lat_acc_p99_mps2"]
-            cells.append(f"{log.lap_time:7.2f} {log.status:>8s} {a_y:5.1f}")
-        print(f"{name:30s}" + "".join(f"{c:>24s}" for c in cells))
+            met = lap_metrics(log.trace, result.period)
+            cells.append(
+                f"{log.lap_time:6.2f} {log.status:>8s} {met['lat_acc_p99_mps2']:5.1f} "
+                f"{1e3 * met['steer_change_mean_rad']:5.1f} {met['speed_change_mean_mps']:5.3f}"
+            )
+        print(f"{name:32s}" + "".join(f"{c:>36s}" for c in cells))
 
 
 if __name__ == "__main__":

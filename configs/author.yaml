@@ -13,10 +13,18 @@ planners:
     end_speed: free           # the end of the visible map assumed drivable at v_max (8 m/s)
     start_anchor: centreline  # the path pinned to the first local centre point, behind the car
     steer_cap_accel: 0.0      # no steering speed cap
+    lookahead_const: 0.3      # pure-pursuit lookahead 0.3 + 1.6 v / 8 m
+    lookahead_speed: 0.2
+    consistency_weight: 0.0   # every path planned afresh, with no pull to the previous one
+    map_memory: false         # every map from its own scan alone
+    speed_headroom: 0.0       # the speed command free to run ahead of the car
+    speed_filter: 0.0         # the speed command as planned, step by step
     localmap:
       wall_choice: first_last   # first candidate wall on the right, last on the left
       arclength_window: 1       # raw chord lengths (noise inflates the walls' length)
       clip_short_ends: false    # visible run ended by the width test only
+      w_max: 2.5                # pairs from 2.5 m apart are not visible track
+      width_source: nominal     # the unseen wall projected at the nominal 1.8 m
   global-two-stage:
     cost_form: tph            # the QP cost with the doubled linear term of TPH's code
     profile: open             # speed profile from v_max, closing element skipped

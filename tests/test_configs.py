@@ -67,9 +67,17 @@ AUTHOR_SWITCHES = [
     "planner.end_speed=free",
     "planner.start_anchor=centreline",
     "planner.steer_cap_accel=0",
+    "planner.lookahead_const=0.3",
+    "planner.lookahead_speed=0.2",
+    "planner.consistency_weight=0",
+    "planner.map_memory=false",
+    "planner.speed_headroom=0",
+    "planner.speed_filter=0",
     "planner.localmap.wall_choice=first_last",
     "planner.localmap.arclength_window=1",
     "planner.localmap.clip_short_ends=false",
+    "planner.localmap.w_max=2.5",
+    "planner.localmap.width_source=nominal",
     "simulator.edge_points=0",
 ]
 

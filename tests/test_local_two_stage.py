@@ -131,3 +131,106 @@ def test_completes_a_lap_on_a_bundled_track():
     log = run_race(circuit, SPEC, cfg, laps=1).laps[0]
     assert log.status == "complete", log
     assert log.stats["fallbacks"] <= 0.01 * log.steps
+
+
+# --------------------------------------------------------------------------- smooth commands
+
+
+def cut(scan: np.ndarray, reach: float) -> np.ndarray:
+    """The scan with every return beyond ``reach`` lost (as if hidden)."""
+    out = scan.copy()
+    out[out > reach] = RunConfig().lidar.max_range
+    return out
+
+
+def test_memory_extends_a_map_that_sees_less_than_the_last_one():
+    p = planner()
+    p.plan(ScanObservation(corridor_scan(), 0.0))
+    long_map = p.snapshot()
+    p.plan(ScanObservation(cut(corridor_scan(), 6.0), 0.0))
+    plan = p.snapshot()
+    assert plan.local_map.total_m < long_map.local_map.total_m - 3.0
+    assert plan.reference.shape[0] > plan.local_map.n
+    assert plan.reference[-1, 0] == pytest.approx(long_map.reference[-1, 0], abs=0.5)
+    assert plan.path[-1, 0] > plan.local_map.centre[-1, 0] + 3.0
+    assert p.counts["memory_extended"] == 1 and p.counts["memory_rejected"] == 0
+    alone = planner("planner.map_memory=false")
+    alone.plan(ScanObservation(corridor_scan(), 0.0))
+    alone.plan(ScanObservation(cut(corridor_scan(), 6.0), 0.0))
+    assert alone.snapshot().reference.shape[0] == alone.snapshot().local_map.n
+
+
+def test_memory_moves_with_the_car_and_is_dropped_when_contradicted():
+    p = planner()
+    p.plan(ScanObservation(corridor_scan(x=5.0), 0.0))
+    end = p.snapshot().reference[-1, 0]
+    # 4 m/s for one 0.04 s period straight ahead: the memory moves 0.16 m back
+    p.plan(ScanObservation(cut(corridor_scan(x=5.16), 6.0), 4.0))
+    assert p.snapshot().reference[-1, 0] == pytest.approx(end - 0.16, abs=0.05)
+    # a map 0.8 m to the side of the memory (another wall taken) replaces it
+    p.plan(ScanObservation(cut(corridor_scan(x=5.16, y=0.8), 6.0), 0.0))
+    assert p.counts["memory_rejected"] == 1
+    assert p.snapshot().reference.shape[0] == p.snapshot().local_map.n
+
+
+def test_consistency_term_steadies_the_path_from_scan_to_scan():
+    """The same pose scanned twice with independent range noise: the plain QP moves its
+    path with the noise, the consistency term keeps it where it was."""
+    rng = np.random.default_rng(7)
+    base = corridor_scan(y=0.3, yaw=0.05)
+    scans = [base + rng.normal(0.0, 0.02, base.shape) for _ in range(6)]
+
+    def motion(weight: str) -> float:
+        p = planner(f"planner.consistency_weight={weight}", "planner.map_memory=false")
+        paths = []
+        for scan in scans:
+            p.plan(ScanObservation(scan, 0.0))
+            paths.append(p.snapshot().path)
+        x = np.linspace(1.0, 8.0, 30)  # compare the paths' lateral positions at fixed x
+        ys = [np.interp(x, path[:, 0], path[:, 1]) for path in paths]
+        return float(np.mean([np.abs(a - b).max() for a, b in zip(ys, ys[1:], strict=False)]))
+
+    assert motion("3.0") < 0.5 * motion("0")
+
+
+def test_speed_command_is_held_near_the_car_and_filtered():
+    p = planner()
+    speeds = [p.plan(ScanObservation(corridor_scan(), 2.0)).speed for _ in range(12)]
+    cfg = p.config
+    held = 2.0 + cfg.a_machine * cfg.speed_headroom
+    assert all(v <= held + 1e-9 for v in speeds)
+    gain = p.period / (cfg.speed_filter + p.period)
+    assert speeds[0] == pytest.approx(2.0 + gain * (8.0 - 2.0))  # from the measured speed
+    assert speeds[-1] == pytest.approx(held)
+    free = planner("planner.speed_filter=0", "planner.speed_headroom=0")
+    assert free.plan(ScanObservation(corridor_scan(), 2.0)).speed == pytest.approx(8.0)
+
+
+def test_daqp_and_osqp_plan_the_same_path():
+    daqp, osqp = planner(), planner("planner.qp_solver=osqp")
+    for p in (daqp, osqp):
+        p.plan(ScanObservation(corridor_scan(y=0.4, yaw=0.1), 3.0))
+    assert np.abs(daqp.snapshot().path - osqp.snapshot().path).max() < 1e-5
+
+
+@pytest.mark.slow
+def test_commands_are_smoother_than_the_authors_on_a_bundled_track():
+    """lmr1, lap 0: the default planner's speed and steering commands change less per step
+    than with every smoothing option off, and it still completes the lap."""
+    from lmrace.core.maps import BUNDLED_MAPS_DIR, find_track, load_circuit
+    from lmrace.core.results import lap_metrics
+
+    circuit = load_circuit(find_track("lmr1", [BUNDLED_MAPS_DIR]))
+    off = [
+        "planner.consistency_weight=0", "planner.map_memory=false", "planner.speed_filter=0",
+        "planner.speed_headroom=0", "planner.lookahead_const=0.3", "planner.lookahead_speed=0.2",
+    ]  # fmt: skip
+    metrics = {}
+    for name, sets in (("smooth", []), ("plain", off)):
+        result = run_race(circuit, SPEC, resolve_config(SPEC, None, sets), laps=1)
+        log = result.laps[0]
+        assert log.status == "complete", name
+        metrics[name] = lap_metrics(log.trace, result.period)
+    smooth, plain = metrics["smooth"], metrics["plain"]
+    assert smooth["speed_change_mean_mps"] < 0.7 * plain["speed_change_mean_mps"]
+    assert smooth["steer_change_mean_rad"] < plain["steer_change_mean_rad"]

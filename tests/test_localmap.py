@@ -130,7 +130,10 @@ def check_consistent(lm: LocalMap, params: LocalMapParams = DEFAULT_PARAMS) -> N
         assert np.all(widths < params.w_max)
     if lm.projected_pairs.shape[0]:
         widths = np.linalg.norm(lm.projected_pairs[:, 0] - lm.projected_pairs[:, 1], axis=1)
-        np.testing.assert_allclose(widths, params.track_width, atol=1e-9)
+        if params.width_source == "nominal":
+            np.testing.assert_allclose(widths, params.track_width, atol=1e-9)
+        else:  # one width for the whole projection: the track's as measured, or nominal
+            np.testing.assert_allclose(widths, widths[0], atol=1e-9)
 
 
 # --------------------------------------------------------------------------- reference
@@ -396,3 +399,92 @@ def test_random_corridors(width, turn, yaw):
     assert lm.reason == ""
     visible = ~lm.projected
     assert np.abs(lm.widths[visible].sum(axis=1) - width).mean() < 0.1
+
+
+# --------------------------------------------------------------------------- measured width
+
+
+def one_wall_ends(width: float, right_end: float = 3.0) -> np.ndarray:
+    """A straight corridor ``width`` wide whose left wall is seen to x = 20, the right one
+    only to ``right_end``: the map beyond is projected from the left wall."""
+    return cast(
+        [line(-5.0, -width / 2, right_end, -width / 2), line(-5.0, width / 2, 20.0, width / 2)]
+    )
+
+
+@pytest.mark.parametrize("width", [1.4, 2.45])
+def test_measured_width_projects_the_track_as_it_is(width):
+    """A track wider or narrower than the nominal 1.8 m: with ``width_source="measured"``
+    the unseen wall is projected at the width seen, so the centre line stays in the
+    middle where the visible part ends; the nominal projection moves it sideways."""
+    nominal = LocalMapParams(w_max=3.0)
+    measured = LocalMapParams(w_max=3.0, width_source="measured")
+    scan = one_wall_ends(width)
+    lm_n, lm_m = extract(scan, ANGLES, nominal), extract(scan, ANGLES, measured)
+    check_consistent(lm_n, nominal)
+    check_consistent(lm_m, measured)
+    assert lm_m.projected.any() and lm_m.long_side == "left"
+    proj = lm_m.projected
+    assert np.abs(lm_m.centre[proj, 1]).max() < 0.05  # the corridor's middle, y = 0
+    np.testing.assert_allclose(lm_m.widths[proj], width / 2, atol=0.05)
+    shift = abs(width - nominal.track_width) / 2
+    assert np.median(np.abs(lm_n.centre[lm_n.projected, 1])) > shift - 0.05
+
+
+def test_measured_width_needs_enough_visible_pairs():
+    p = LocalMapParams(w_max=3.0, width_source="measured", min_width_pairs=10_000)
+    lm = extract(one_wall_ends(2.45), ANGLES, p)
+    check_consistent(lm, p)
+    np.testing.assert_allclose(lm.widths[lm.projected], p.track_width / 2)
+
+
+def test_wide_track_stays_visible_with_the_planner_thresholds():
+    """Walls 2.5 m apart (the public F1TENTH tracks measure 2.45-2.52 m between their
+    walls): at the author's w_max of 2.5 m the visible run breaks wherever noise pushes a
+    pair over it; at 3 m the whole corridor is visible."""
+    from lmrace.core.planners.local_two_stage import PLANNER_LOCALMAP
+
+    rng = np.random.default_rng(3)
+    walls = [line(-5.0, -1.25, 20.0, -1.25), line(-5.0, 1.25, 20.0, 1.25)]
+    short_runs = 0
+    for _ in range(10):
+        scan = cast(walls) + rng.normal(0.0, 0.01, ANGLES.shape[0])
+        author = extract(scan, ANGLES, DEFAULT_PARAMS)
+        ours = extract(scan, ANGLES, PLANNER_LOCALMAP)
+        check_consistent(ours, PLANNER_LOCALMAP)
+        assert ours.visible_m > 12.0
+        short_runs += author.visible_m < 0.5 * ours.visible_m
+    assert short_runs >= 3
+
+
+# --------------------------------------------------------------------------- compiled kernels
+
+
+def test_compiled_kernels_match_numpy():
+    from lmrace.core.localmap_geometry import left_normals, nearest_indices, ray_hits, resample_wall
+
+    rng = np.random.default_rng(0)
+    pts = np.cumsum(rng.normal(0.05, 0.02, (300, 2)), axis=0)
+    # normals: central differences as np.gradient
+    tangent = np.gradient(pts, axis=0)
+    ref = np.column_stack([-tangent[:, 1], tangent[:, 0]]) / np.hypot(*tangent.T)[:, None]
+    np.testing.assert_allclose(left_normals(pts), ref, atol=1e-12)
+    # nearest neighbours
+    other = rng.normal(0.0, 3.0, (40, 2))
+    k, d2 = nearest_indices(pts, other)
+    full = ((pts[:, None] - other[None]) ** 2).sum(-1)
+    np.testing.assert_array_equal(k, full.argmin(axis=1))
+    np.testing.assert_allclose(d2, full.min(axis=1), atol=1e-12)
+    # rays along +y from points below a horizontal segment
+    origins = np.column_stack([np.linspace(0.0, 1.0, 5), np.zeros(5)])
+    dirs = np.tile([0.0, 1.0], (5, 1))
+    poly = np.array([[-1.0, 2.0], [2.0, 2.0]])
+    np.testing.assert_allclose(ray_hits(origins, dirs, poly), 2.0)
+    assert np.isinf(ray_hits(origins, -dirs, poly)).all()
+    # resampling: raw arc length (window 1), no smoothing, is linear interpolation
+    out = resample_wall(pts, 1, 0.0, 0.4, 0)
+    s_raw = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    grid = np.linspace(0.0, s_raw[-1], out.shape[0])
+    expect = np.column_stack([np.interp(grid, s_raw, pts[:, 0]), np.interp(grid, s_raw, pts[:, 1])])
+    np.testing.assert_allclose(out, expect, atol=1e-9)
+    assert out.shape[0] == int(s_raw[-1] / 0.4) + 1

@@ -100,7 +100,7 @@ def test_spline_curvature_of_a_circle() -> None:
 # --------------------------------------------------------------------------- QP behaviour
 
 
-@pytest.mark.parametrize("backend", ["osqp", "clarabel", "cvxpy-clarabel"])
+@pytest.mark.parametrize("backend", ["daqp", "osqp", "clarabel", "cvxpy-clarabel"])
 def test_straight_corridor_stays_straight(backend: str) -> None:
     x = np.linspace(0.0, 12.0, 31)
     pts = np.c_[x, np.zeros_like(x)]
@@ -118,7 +118,7 @@ def test_straight_corridor_stays_straight(backend: str) -> None:
     assert np.abs(res.kappa).max() < 1e-6
 
 
-@pytest.mark.parametrize("backend", ["osqp", "cvxpy-clarabel"])
+@pytest.mark.parametrize("backend", ["daqp", "osqp", "cvxpy-clarabel"])
 def test_chicane_lowers_exact_curvature(backend: str) -> None:
     pts = chicane()
     widths = np.full((pts.shape[0], 2), HALF_WIDTH)
@@ -225,7 +225,7 @@ def test_crossed_normals_report_indices() -> None:
     assert err.value.indices.size > 0 and err.value.pairs.shape[1] == 2
 
 
-@pytest.mark.parametrize("backend", ["osqp", "clarabel", "cvxpy-clarabel"])
+@pytest.mark.parametrize("backend", ["daqp", "osqp", "clarabel", "cvxpy-clarabel"])
 def test_impossible_curvature_bound_is_infeasible(backend: str) -> None:
     pts, _ = ring(3.0, spacing=0.3)
     with pytest.raises(InfeasibleError):
@@ -241,10 +241,10 @@ def test_impossible_curvature_bound_is_infeasible(backend: str) -> None:
 # --------------------------------------------------------------------------- fast path
 
 
-def test_fast_path_matches_cvxpy_on_local_segments(aut: Track) -> None:
-    solver = MinCurvSolver(LOCAL)
+def solved_beside_cvxpy(solver: MinCurvSolver, aut: Track):
+    """(fast, reference) results of ``solver`` and cvxpy on aut's local segments; where
+    cvxpy finds the QP infeasible, asserts that ``solver`` does too and yields nothing."""
     widths = np.full((28, 2), HALF_WIDTH)
-    checked = 0
     for pts in local_segments(aut, 24):
         try:
             ref = min_curvature(
@@ -254,7 +254,12 @@ def test_fast_path_matches_cvxpy_on_local_segments(aut: Track) -> None:
             with pytest.raises(TrajoptError):
                 solver.solve(pts, widths, pin_start=True)
             continue
-        fast = solver.solve(pts, widths, pin_start=True)
+        yield solver.solve(pts, widths, pin_start=True), ref
+
+
+def test_fast_path_matches_cvxpy_on_local_segments(aut: Track) -> None:
+    checked = 0
+    for fast, ref in solved_beside_cvxpy(MinCurvSolver(LOCAL), aut):
         scale = max(ref.cost, 1e-6)
         assert fast.cost == pytest.approx(ref.cost, rel=1e-6, abs=1e-9 * scale)
         if "exact" in fast.status:  # the KKT-verified optimum: unique thanks to the ridge
@@ -443,3 +448,90 @@ def test_raceline_csv_format() -> None:
     chord = rows[1, 1:3] - rows[-1, 1:3]  # central chord at row 0
     heading = np.arctan2(chord[1], chord[0])
     assert np.angle(np.exp(1j * (rows[0, 3] - (heading - np.pi / 2)))) == pytest.approx(0, abs=1e-3)
+
+
+# --------------------------------------------------------------------------- DAQP, consistency
+
+
+def test_daqp_fast_path_matches_cvxpy_on_local_segments(aut: Track) -> None:
+    """The active-set solve is the QP's exact optimum (unique thanks to the ridge)."""
+    checked = 0
+    for fast, ref in solved_beside_cvxpy(MinCurvSolver(replace(LOCAL, backend="daqp")), aut):
+        assert fast.backend == "daqp"
+        assert np.abs(fast.alpha - ref.alpha).max() < 1e-4
+        checked += 1
+    assert checked >= 20
+
+
+def test_daqp_and_osqp_give_the_same_local_plans(aut: Track) -> None:
+    daqp = MinCurvSolver(replace(LOCAL, backend="daqp", ridge=0.01))
+    osqp = MinCurvSolver(replace(LOCAL, ridge=0.01))
+    widths = np.full((28, 2), HALF_WIDTH)
+    for pts in local_segments(aut, 12):
+        try:
+            a = daqp.solve(pts, widths, pin_start=True, start_heading=0.0)
+        except TrajoptError:
+            continue
+        b = osqp.solve(pts, widths, pin_start=True, start_heading=0.0)
+        assert np.abs(a.alpha - b.alpha).max() < 1e-6
+
+
+def test_offsets_along_normals_finds_the_nearest_crossing() -> None:
+    from lmrace.core.mincurv.prior import offsets_along_normals
+
+    x = np.linspace(0.0, 10.0, 26)
+    points = np.c_[x, np.zeros_like(x)]
+    normals = np.tile([0.0, 1.0], (x.size, 1))
+    path = np.c_[np.linspace(-1.0, 6.0, 15), np.full(15, 0.3)]  # ends at x = 6
+    offsets, found = offsets_along_normals(points, normals, path, max_offset=1.0)
+    assert np.all(found == (x <= 6.0))
+    np.testing.assert_allclose(offsets[found], 0.3)
+    assert np.all(offsets[~found] == 0.0)
+    _, found_far = offsets_along_normals(points, normals, path + [0.0, 2.0], max_offset=1.0)
+    assert not found_far.any()
+
+
+@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+def test_consistency_term_pulls_the_path_to_the_previous_one(backend: str) -> None:
+    """A straight corridor: the plain optimum is the centre line; a previous path 0.3 m to
+    the left pulls the new one towards it, the more the heavier its weight, and only where
+    it exists."""
+    x = np.linspace(0.0, 12.0, 31)
+    pts = np.c_[x, np.zeros_like(x)]
+    widths = np.full((31, 2), HALF_WIDTH)
+    prior = np.c_[np.linspace(-1.0, 8.0, 20), np.full(20, 0.3)]
+    params = replace(LOCAL, backend=backend)
+    kw = {"closed": False, "pin_start": True, "start_heading": 0.0, "params": params}
+    plain = min_curvature(pts, widths, **kw)
+    light = min_curvature(pts, widths, prior_path=prior, prior_weight=0.01, **kw)
+    heavy = min_curvature(pts, widths, prior_path=prior, prior_weight=10.0, **kw)
+    assert np.abs(plain.alpha).max() < 1e-6
+    mid = (x > 3.0) & (x < 7.0)
+    assert np.all(heavy.alpha[mid] > light.alpha[mid]) and np.all(light.alpha[mid] > 0.0)
+    assert np.abs(heavy.alpha[mid] - 0.3).max() < 0.05
+    assert abs(heavy.alpha[0]) <= params.pin_tolerance + 1e-9  # the pin still holds
+
+
+def test_consistency_term_needs_a_dense_backend() -> None:
+    pts = chicane()
+    widths = np.full((pts.shape[0], 2), HALF_WIDTH)
+    with pytest.raises(ValueError, match="dense backend"):
+        min_curvature(
+            pts, widths, closed=False, params=LOCAL, backend="clarabel",
+            prior_path=pts, prior_weight=1.0,
+        )  # fmt: skip
+
+
+def test_daqp_interrupt_is_not_a_qp_failure(monkeypatch) -> None:
+    """A Ctrl-C during a DAQP solve reaches Python as KeyboardInterrupt, never as a
+    TrajoptError the planner would count as a failed QP."""
+    import daqp
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(daqp, "solve", interrupted)
+    pts = chicane()
+    widths = np.full((pts.shape[0], 2), HALF_WIDTH)
+    with pytest.raises(KeyboardInterrupt):
+        MinCurvSolver(replace(LOCAL, backend="daqp")).solve(pts, widths, pin_start=True)

@@ -43,8 +43,10 @@ If, Else, EndIf and EndFor statement counts as a line) each step implements:
    wall); the first invalid pair after it ends the run (line 11).
 6. **Projected segments** (lines 11-15): the long-boundary points after the run
    (``R_long``, line 12), if at least ``min_projection_points`` remain, are offset along
-   their unit normals towards the other side by ``track_width`` (line 13): ``+n`` (left
-   normal) when the long boundary is the right wall, ``-n`` when it is the left wall.
+   their unit normals towards the other side by the projection width (line 13): ``+n``
+   (left normal) when the long boundary is the right wall, ``-n`` when it is the left
+   wall. The width is ``track_width``, or with ``width_source="measured"`` the median
+   width of the scan's visible pairs (the track as it is here, not as assumed).
    Fold-back guard: leading projected pairs whose centre lies behind the last visible
    centre point (along the long boundary's direction there) are dropped, and the
    projection stops where the projected centre line reverses direction relative to the
@@ -54,8 +56,8 @@ If, Else, EndIf and EndFor statement counts as a line) each step implements:
    nominal value), with unit left normals from central differences. Widths where both
    walls are visible are *measured*: the distance from each centre point along ``-n`` to
    the right wall and along ``+n`` to the left wall (falling back to half the pair
-   distance when the normal ray misses the wall); in the projected part they are
-   ``track_width / 2`` each side.
+   distance when the normal ray misses the wall); in the projected part they are half
+   the projection width each side.
 
 Fixed against the author's implementation: one boundary
 extraction per scan; no point is dropped after each gap; no "≤ 2 points" sentinels; the
@@ -73,6 +75,14 @@ from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from lmrace.core.localmap_geometry import (
+    left_normals,
+    nearest_indices,
+    ray_hits,
+    resample_wall,
+    split_candidates,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -139,6 +149,14 @@ class LocalMapParams:
     boundary (addition; False reproduces the author's distance-only test)."""
     track_width: float = 1.8
     """Nominal track width used to project the unseen wall and as width there (m)."""
+    width_source: Literal["nominal", "measured"] = "nominal"
+    """Width of the projected part: ``nominal`` is ``track_width`` (the author's);
+    ``measured`` is the median width of this scan's visible pairs when at least
+    ``min_width_pairs`` of them exist (else ``track_width``), so that a track wider or
+    narrower than the nominal value is projected at its own width and the centre line does
+    not step sideways where the visible part ends (addition)."""
+    min_width_pairs: int = 5
+    """Fewest visible pairs a measured projection width is taken from (-)."""
     min_projection_points: int = 3
     """Fewer remaining long-boundary points than this are not projected (-)."""
     centre_spacing: float = 0.4
@@ -151,7 +169,8 @@ class LocalMapParams:
         "segment_rear_limit": (-50.0, 0.0), "boundary_spacing": (0.01, 10.0),
         "arclength_window": (1, 1000), "arclength_raw_step": (0.0, 10.0),
         "boundary_smoothing_passes": (0, 100), "w_max": (0.1, 50.0),
-        "track_width": (0.1, 50.0), "min_projection_points": (1, 10_000),
+        "track_width": (0.1, 50.0), "min_width_pairs": (1, 10_000),
+        "min_projection_points": (1, 10_000),
         "centre_spacing": (0.01, 10.0),
     }  # fmt: skip
     """Sensible ranges (checked by the configuration loader)."""
@@ -181,6 +200,10 @@ class LocalMapParams:
             raise ValueError(
                 f"boundary_smoothing_passes must be >= 0, got {self.boundary_smoothing_passes}"
             )
+        if self.width_source not in ("nominal", "measured"):
+            raise ValueError(f"width_source must be nominal or measured, got {self.width_source!r}")
+        if self.min_width_pairs < 1:
+            raise ValueError(f"min_width_pairs must be >= 1, got {self.min_width_pairs}")
         if self.min_projection_points < 1:
             raise ValueError(
                 f"min_projection_points must be >= 1, got {self.min_projection_points}"
@@ -315,19 +338,6 @@ def to_vehicle_frame(points: ArrayLike, pose: ArrayLike) -> FloatArray:
 # --------------------------------------------------------------------------- geometry
 
 
-def _moving_average(points: FloatArray, window: int) -> FloatArray:
-    """Centred moving average of (n, 2) points over ``window`` points (shrunk at the ends)."""
-    n = points.shape[0]
-    if window <= 1 or n < 3:
-        return points
-    half = window // 2
-    csum = np.vstack([np.zeros((1, 2)), np.cumsum(points, axis=0)])
-    idx = np.arange(n)
-    lo = np.maximum(idx - half, 0)
-    hi = np.minimum(idx + half + 1, n)
-    return (csum[hi] - csum[lo]) / (hi - lo)[:, None]
-
-
 def _cumulative_length(points: FloatArray) -> FloatArray:
     """(n,) cumulative chord length of an (n, 2) polyline, starting at 0 (m)."""
     steps = np.hypot(*np.diff(points, axis=0).T)
@@ -342,24 +352,16 @@ def _resample_wall(points: FloatArray, params: LocalMapParams) -> FloatArray:
     (``<= arclength_raw_step``), on the raw points elsewhere; the coordinates
     interpolated are the raw points. ``n_out = floor(L / spacing) + 1`` (at least 2)
     points, equally spaced in the parameter, then ``boundary_smoothing_passes`` passes of
-    a [1, 2, 1] / 4 filter over the interior points.
+    a [1, 2, 1] / 4 filter over the interior points (compiled:
+    :func:`lmrace.core.localmap_geometry.resample_wall`).
     """
-    raw_steps = np.hypot(*np.diff(points, axis=0).T)
-    smooth = _moving_average(points, params.arclength_window)
-    smooth_steps = np.hypot(*np.diff(smooth, axis=0).T)
-    steps = np.where(smooth_steps > params.arclength_raw_step, raw_steps, smooth_steps)
-    t = np.concatenate([[0.0], np.cumsum(steps)])
-    length = float(t[-1])
-    n_out = max(int(length / params.boundary_spacing) + 1, 2)
-    if length <= _EPS:
-        return np.repeat(points[:1], n_out, axis=0)
-    grid = np.linspace(0.0, length, n_out)
-    out = np.column_stack([np.interp(grid, t, points[:, 0]), np.interp(grid, t, points[:, 1])])
-    for _ in range(params.boundary_smoothing_passes):
-        if n_out < 3:
-            break
-        out[1:-1] = 0.25 * out[:-2] + 0.5 * out[1:-1] + 0.25 * out[2:]
-    return out
+    return resample_wall(
+        np.ascontiguousarray(points),
+        params.arclength_window,
+        params.arclength_raw_step,
+        params.boundary_spacing,
+        params.boundary_smoothing_passes,
+    )
 
 
 def _left_normals(points: FloatArray) -> FloatArray:
@@ -367,13 +369,7 @@ def _left_normals(points: FloatArray) -> FloatArray:
 
     Where the tangent vanishes (repeated points) the normal defaults to +y.
     """
-    tangent = np.gradient(points, axis=0)
-    norm = np.hypot(tangent[:, 0], tangent[:, 1])
-    ok = norm > _EPS
-    safe = np.where(ok, norm, 1.0)
-    normals = np.column_stack([-tangent[:, 1] / safe, tangent[:, 0] / safe])
-    normals[~ok] = (0.0, 1.0)
-    return normals
+    return left_normals(np.ascontiguousarray(points))
 
 
 def _ray_hit(origins: FloatArray, dirs: FloatArray, poly: FloatArray) -> FloatArray:
@@ -381,17 +377,9 @@ def _ray_hit(origins: FloatArray, dirs: FloatArray, poly: FloatArray) -> FloatAr
     of the polyline ``poly`` (p, 2); ``inf`` where the ray misses it (m)."""
     if poly.shape[0] < 2 or origins.shape[0] == 0:
         return np.full(origins.shape[0], np.inf)
-    start = poly[:-1][None, :, :]  # (1, p-1, 2)
-    edge = (poly[1:] - poly[:-1])[None, :, :]  # (1, p-1, 2)
-    rel = start - origins[:, None, :]  # (m, p-1, 2)
-    d = dirs[:, None, :]
-    denom = d[..., 0] * edge[..., 1] - d[..., 1] * edge[..., 0]
-    ok = np.abs(denom) > _EPS
-    safe = np.where(ok, denom, 1.0)
-    t = (rel[..., 0] * edge[..., 1] - rel[..., 1] * edge[..., 0]) / safe
-    u = (rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]) / safe
-    hit = ok & (t > 0.0) & (u >= 0.0) & (u <= 1.0)
-    return np.where(hit, t, np.inf).min(axis=1)
+    return ray_hits(
+        np.ascontiguousarray(origins), np.ascontiguousarray(dirs), np.ascontiguousarray(poly)
+    )
 
 
 # --------------------------------------------------------------------------- steps
@@ -418,24 +406,13 @@ def _candidates(pts: FloatArray, p: LocalMapParams) -> tuple[IntArray, IntArray,
     """Surviving candidate walls (Algorithm 1 line 3), in beam order.
 
     Returns start (inclusive) and end (exclusive) point indices, and for each candidate
-    its point nearest the car as (squared distance m^2, lateral coordinate y m), shape
-    (c, 2).
+    its point nearest the car (the first one attaining the minimum) as (squared distance
+    m^2, lateral coordinate y m), shape (c, 2) (compiled:
+    :func:`lmrace.core.localmap_geometry.split_candidates`).
     """
-    gaps = np.flatnonzero(np.hypot(*np.diff(pts, axis=0).T) > p.split_distance) + 1
-    starts = np.concatenate([[0], gaps])
-    ends = np.concatenate([gaps, [pts.shape[0]]])
-    counts = ends - starts
-    in_front = (pts[:, 0] >= p.segment_rear_limit).astype(np.intp)
-    n_front = np.add.reduceat(in_front, starts)
-    keep = (counts >= p.min_segment_points) & (n_front > 0)
-    # Nearest point of every candidate: the first point attaining its segment's minimum.
-    d2 = np.einsum("ij,ij->i", pts, pts)
-    seg_min = np.minimum.reduceat(d2, starts)
-    at_min = np.flatnonzero(d2 == np.repeat(seg_min, counts))
-    seg_of = np.repeat(np.arange(starts.shape[0]), counts)[at_min]
-    first = at_min[np.concatenate([[True], seg_of[1:] != seg_of[:-1]])]
-    nearest = np.column_stack([seg_min, pts[first, 1]])
-    return starts[keep], ends[keep], nearest[keep]
+    return split_candidates(
+        np.ascontiguousarray(pts), p.split_distance, p.segment_rear_limit, p.min_segment_points
+    )
 
 
 def _nearest_y(wall: FloatArray) -> float:
@@ -496,10 +473,8 @@ def _visible_run(
     is seen end-on, e.g. the tip of a hairpin's divider, and every long point lies past
     it - the distance test alone decides (the pairs then fan round the tip).
     """
-    diff = long_b[:, None, :] - short_b[None, :, :]
-    d2 = np.einsum("ijk,ijk->ij", diff, diff)
-    k = np.argmin(d2, axis=1)
-    valid = d2[np.arange(k.shape[0]), k] < p.w_max * p.w_max
+    k, d2 = nearest_indices(np.ascontiguousarray(long_b), np.ascontiguousarray(short_b))
+    valid = d2 < p.w_max * p.w_max
     if p.clip_short_ends and short_b.shape[0] >= 2:
         t_end = short_b[-1] - short_b[-2]
         t_start = short_b[1] - short_b[0]
@@ -523,6 +498,7 @@ def _project(
     side: float,
     last_centre: FloatArray | None,
     last_dir: FloatArray | None,
+    width: float,
     p: LocalMapParams,
 ) -> tuple[FloatArray, FloatArray]:
     """Projected segments (Algorithm 1 lines 11-15) from long points ``i1 ..``: returns
@@ -531,13 +507,13 @@ def _project(
     ``side`` is +1 when the long boundary is the right wall (offset along the left
     normals ``long_normals``), -1 when it is the left wall. ``last_centre`` and
     ``last_dir`` (the end of the visible centre line and the direction there) feed the
-    fold-back guard; None when nothing is visible.
+    fold-back guard; None when nothing is visible. ``width`` is the projection width (m).
     """
     if long_b.shape[0] - i1 < p.min_projection_points or long_b.shape[0] < 2:
         return _EMPTY_2, _EMPTY_2
     normals = long_normals[i1:]
     rest = long_b[i1:]
-    offset = rest + (side * p.track_width) * normals
+    offset = rest + (side * width) * normals
     # Cusp guard: stop where the projected centre line (offset by half the width) runs
     # against the long boundary, i.e. the corner is tighter than half the track width.
     # (The offset wall itself may legitimately shrink to a near-point around a hairpin.)
@@ -552,6 +528,17 @@ def _project(
         first = int(np.argmax(ahead)) if ahead.any() else rest.shape[0]
         rest, offset = rest[first:], offset[first:]
     return rest, offset
+
+
+def _projection_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapParams) -> float:
+    """Width the unseen wall is projected at (m): ``track_width``, or with
+    ``width_source="measured"`` the median length of the visible pairs (a, 2) when there
+    are at least ``min_width_pairs``."""
+    if p.width_source == "nominal" or vis_long.shape[0] < p.min_width_pairs:
+        return p.track_width
+    lengths = np.sort(np.hypot(*(vis_long - vis_short).T))
+    half = lengths.shape[0] // 2  # the median, without np.median's overhead
+    return float(0.5 * (lengths[half] + lengths[(lengths.shape[0] - 1) // 2]))
 
 
 # --------------------------------------------------------------------------- extract
@@ -633,7 +620,8 @@ def _extract(ranges: FloatArray, theta: FloatArray, p: LocalMapParams) -> LocalM
         last_centre = vis_centre[-1]
         nx, ny = long_normals[i1 - 1]
         last_dir = np.array([ny, -nx])  # the long boundary's tangent there
-    proj_long, proj_off = _project(long_b, long_normals, i1, side, last_centre, last_dir, p)
+    width = _projection_width(vis_long, vis_short, p)
+    proj_long, proj_off = _project(long_b, long_normals, i1, side, last_centre, last_dir, width, p)
     proj_centre = 0.5 * (proj_long + proj_off)
 
     # Line 18: centre line and widths from the segment list, resampled.
@@ -665,7 +653,7 @@ def _extract(ranges: FloatArray, theta: FloatArray, p: LocalMapParams) -> LocalM
         projected = s > visible_m + _EPS
     projected_start = int(np.argmax(projected)) if projected.any() else n_out
 
-    widths = np.full((n_out, 2), 0.5 * p.track_width)
+    widths = np.full((n_out, 2), 0.5 * width)
     vis_idx = np.flatnonzero(~projected)
     if n_vis >= 1 and vis_idx.shape[0] > 0:
         right_b = long_b if long_side == "right" else short_b

@@ -8,8 +8,11 @@ for the lateral offsets α ∈ R^N; the modules, each with its part of the math:
 * :mod:`.spline` — the cubic-spline system, its moment form, node derivatives, curvature;
 * :mod:`.linearise` — κ(α) ≈ κ_ref + E α around a reference, corridor bounds, the
   crossing check of nearby corridor segments;
-* :mod:`.solvers` — the cost and the two runtime QP backends: the reduced dense OSQP
-  fast path with its exact active-set step, and Clarabel on the sparse formulation;
+* :mod:`.solvers` — the cost and the runtime QP backends: the reduced dense form by DAQP
+  (dual active set, the local planner's) or by OSQP with its exact active-set step, and
+  Clarabel on the sparse formulation;
+* :mod:`.prior` — the optional consistency term that keeps an open path near a previous
+  one;
 * :mod:`.oracle` — the cvxpy reference formulation (tests only; cvxpy is a ``dev``
   dependency, never imported at runtime);
 * :mod:`.driver` — :func:`min_curvature`, :class:`MinCurvSolver` (cached fast path),

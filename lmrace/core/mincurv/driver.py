@@ -66,10 +66,20 @@ from lmrace.core.mincurv.linearise import (
     linearise,
 )
 from lmrace.core.mincurv.params import Backend, MinCurvParams
-from lmrace.core.mincurv.solvers import _objective, _reduced_data, _ReducedQP, _solve_clarabel
+from lmrace.core.mincurv.prior import offsets_along_normals
+from lmrace.core.mincurv.solvers import (
+    _objective,
+    _reduced_data,
+    _ReducedQP,
+    _solve_clarabel,
+    _solve_daqp,
+)
 from lmrace.core.mincurv.spline import _check_points, spline_curvature
 
 __all__ = ["MinCurvResult", "MinCurvSolver", "anchor_reference", "min_curvature"]
+
+DENSE_BACKENDS = ("daqp", "osqp")
+"""Backends that solve the reduced QP in α alone, on a dense E."""
 
 
 @dataclass(frozen=True)
@@ -172,9 +182,11 @@ def _pick_backend(n: int, params: MinCurvParams) -> str:
 
 
 class MinCurvSolver:
-    """The fast path: repeated minimum-curvature solves with cached OSQP instances.
+    """The fast path: repeated minimum-curvature solves of the reduced dense QP.
 
-    One :class:`osqp.OSQP` object is set up per (N, closed) the first time that size is
+    With ``params.backend == "daqp"`` every solve is a cold DAQP call (an active-set
+    method: exact and flat in time, no state to cache). Otherwise (``osqp``, and ``auto``)
+    one :class:`osqp.OSQP` object is set up per (N, closed) the first time that size is
     seen, with the fixed sparsity of the reduced QP (P dense upper triangle, A = [I; E]);
     later calls only rebuild the numbers (banded spline solve, E, P, bounds) and call
     ``update(q, l, u, Px, Ax)`` + a warm-started ``solve``. With ``spline_scaling="none"``
@@ -197,8 +209,11 @@ class MinCurvSolver:
         end_heading: float | None = None,
         pin_start: bool = False,
         pin_end: bool = False,
+        prior_path: np.ndarray | None = None,
+        prior_weight: float = 0.0,
     ) -> MinCurvResult:
-        """Solve one problem with the reduced OSQP backend (arguments as :func:`min_curvature`)."""
+        """Solve one problem with the reduced form (arguments as :func:`min_curvature`):
+        DAQP when ``params.backend`` is ``daqp``, else the cached OSQP instances."""
         return min_curvature(
             points,
             widths,
@@ -209,8 +224,10 @@ class MinCurvSolver:
             end_heading=end_heading,
             pin_start=pin_start,
             pin_end=pin_end,
+            prior_path=prior_path,
+            prior_weight=prior_weight,
             params=self.params,
-            backend="osqp",
+            backend="daqp" if self.params.backend == "daqp" else "osqp",
             _solver=self,
         )
 
@@ -229,12 +246,17 @@ def _solve_once(
     params: MinCurvParams,
     backend: str,
     solver: MinCurvSolver | None,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """One QP solve: (alpha, kappa_lin, status)."""
     if backend == "osqp":
         solver = solver or MinCurvSolver(params)
-        data = _reduced_data(lin, lb, ub, params)
+        data = _reduced_data(lin, lb, ub, params, prior)
         alpha, status = solver._qp(lin.points.shape[0], lin.closed).solve(*data)
+        assert lin.E is not None
+        return alpha, lin.kappa_ref + lin.E @ alpha, status
+    if backend == "daqp":
+        alpha, status = _solve_daqp(*_reduced_data(lin, lb, ub, params, prior))
         assert lin.E is not None
         return alpha, lin.kappa_ref + lin.E @ alpha, status
     if backend == "clarabel":
@@ -259,6 +281,8 @@ def min_curvature(
     end_heading: float | None = None,
     pin_start: bool = False,
     pin_end: bool = False,
+    prior_path: np.ndarray | None = None,
+    prior_weight: float = 0.0,
     params: MinCurvParams | None = None,
     backend: Backend | None = None,
     _solver: MinCurvSolver | None = None,
@@ -276,6 +300,10 @@ def min_curvature(
             positive α (left: w_left).
         start_heading, end_heading: open end headings from +x (rad); None: end chords.
         pin_start, pin_end: pin the first/last node to ±``pin_tolerance``.
+        prior_path: (M, 2) a path to stay near (the previous plan, in this frame): adds
+            the consistency term ``prior_weight`` Σ (α_i - ᾱ_i)² of :mod:`.prior` over the
+            nodes whose normal line crosses it (first solve only; dense backends only).
+        prior_weight: w_c of that term (1/m⁴).
         params: QP parameters; ``backend`` overrides ``params.backend``.
 
     Returns:
@@ -291,7 +319,10 @@ def min_curvature(
     n = pts.shape[0]
     chosen = backend or _pick_backend(n, params)
     chosen = _pick_backend(n, params) if chosen == "auto" else chosen
-    dense = chosen == "osqp"
+    dense = chosen in DENSE_BACKENDS
+    use_prior = prior_path is not None and prior_weight > 0.0
+    if use_prior and not dense:
+        raise ValueError(f"prior_path needs a dense backend {DENSE_BACKENDS}, not {chosen!r}")
     sign = 1.0
     if normals is not None:
         nrm = _check_normals(pts, normals, normals_side, closed)
@@ -341,7 +372,12 @@ def min_curvature(
         lo, hi = lb - total, ub - total
         if k == 1 and params.check_normals:
             check_normals_crossing(ref, lin.normals, lo, hi, closed, params.normals_horizon)
-        alpha, kappa_lin, status = _solve_once(lin, lo, hi, params, chosen, _solver)
+        prior = None
+        if use_prior and k == 1:
+            reach = float(np.max(np.maximum(np.abs(lo), np.abs(hi))[np.isfinite(lo)]))
+            offsets, found = offsets_along_normals(ref, lin.normals, prior_path, reach)
+            prior = (prior_weight * found, offsets)
+        alpha, kappa_lin, status = _solve_once(lin, lo, hi, params, chosen, _solver, prior)
         cost = _objective(lin, kappa_lin, alpha, params)
         if params.iterations > 1 and k < params.iterations_min:
             alpha = alpha * (k / params.iterations_min)

@@ -7,8 +7,10 @@ from typing import Literal
 
 __all__ = ["Backend", "MinCurvParams"]
 
-Backend = Literal["auto", "osqp", "clarabel", "cvxpy-clarabel"]
-"""``osqp``: reduced dense QP (:mod:`.solvers`, the local planner's fast path);
+Backend = Literal["auto", "daqp", "osqp", "clarabel", "cvxpy-clarabel"]
+"""``daqp``: reduced dense QP by a dual active-set method (:mod:`.solvers`, the local
+planner's default); ``osqp``: the same reduced QP by cached, warm-started ADMM with an
+exact active-set step;
 ``clarabel``: sparse coefficient formulation (whole tracks); ``auto``: one of the two by N;
 ``cvxpy-clarabel``: the cvxpy reference formulation (:mod:`.oracle`), a test oracle that
 needs the ``dev`` extra."""
@@ -44,8 +46,10 @@ class MinCurvParams:
     """Stop iterating once the linearisation error is at most this (1/m)."""
     backend: Backend = "auto"
     """QP solver: ``auto`` = ``osqp`` (reduced, dense E) for N ≤ ``dense_max_points``, else
-    ``clarabel`` (sparse, direct API); ``cvxpy-clarabel`` is the reference formulation,
-    for tests only (it needs cvxpy, a ``dev`` dependency)."""
+    ``clarabel`` (sparse, direct API); ``daqp`` the reduced form by DAQP (what
+    :class:`~lmrace.core.mincurv.MinCurvSolver` uses when it is named here);
+    ``cvxpy-clarabel`` is the reference formulation, for tests only (it needs cvxpy, a
+    ``dev`` dependency)."""
     dense_max_points: int = 64
     """Largest N solved in the reduced dense form under ``backend="auto"`` (-). The reduced
     form costs O(N²) per update (dense E, P and KKT refinement) but reuses a cached,

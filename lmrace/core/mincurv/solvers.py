@@ -1,4 +1,4 @@
-r"""The two runtime QP solvers: the reduced dense OSQP fast path and Clarabel on the sparse form.
+r"""The runtime QP solvers: the reduced dense form (DAQP or OSQP) and Clarabel on the sparse form.
 
 Cost — project default is the CONSISTENT form
 ---------------------------------------------
@@ -37,6 +37,17 @@ by the tiny ridge), so it runs to a coarse tolerance (``eps_coarse``) and an exa
 active-set step (:func:`_refine_active_set`, a KKT solve verified against every KKT
 condition) finishes; only if that fails does ADMM continue to ``eps``. OSQP's own polish
 is off (it prints). ``benchmarks/bench_trajopt.py`` prints the ADMM iterations per solve.
+
+Dense active set (``backend="daqp"``, the local planner's default)
+------------------------------------------------------------------
+The same reduced QP, ½αᵀPα + qᵀα with the corridor as simple bounds l ≤ α ≤ u and
+l_κ ≤ E α ≤ u_κ, is solved by DAQP (Arnström et al., 2022), a dual active-set method for
+small dense QPs with a strictly convex P (the ridge λ makes it so). An active-set method
+ends on the exact optimum of its working set, in a number of iterations that depends on
+how many constraints are active, not on the conditioning that slows ADMM down, so its time
+per step is flat (``benchmarks/bench_trajopt.py`` prints both). DAQP sets no signal
+handler: a Ctrl-C during a solve is raised by Python as :class:`KeyboardInterrupt` when
+the call returns, never mistaken for a failed solve.
 
 The solver packages are imported inside the functions (importing this module stays cheap).
 """
@@ -131,6 +142,40 @@ def _solve_clarabel(
 
 
 # --------------------------------------------------------------------------- reduced form
+
+DAQP_OPTIMAL = (1, 2)
+"""DAQP exit flags of a solution: optimal, optimal with soft constraints relaxed."""
+DAQP_INFEASIBLE = -1
+"""DAQP exit flag of a primal infeasible QP."""
+DAQP_INF = 1e30
+"""DAQP's infinite bound (its ``DAQP_INF``): ±inf bounds are passed as ±this."""
+
+
+def _solve_daqp(
+    p_dense: np.ndarray, q: np.ndarray, e: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, str]:
+    """min ½αᵀPα + qᵀα s.t. lo[:n] ≤ α ≤ hi[:n], lo[n:] ≤ Eα ≤ hi[n:] with DAQP (cold start).
+
+    Args:
+        p_dense: (n, n) P; q: (n,); e: (n, n) E; lo, hi: (2n,) bounds (±inf allowed).
+
+    Returns:
+        (α (n,), status text).
+
+    Raises:
+        InfeasibleError, SolverError: DAQP found no solution.
+    """
+    import daqp
+
+    n = q.size
+    upper = np.minimum(hi, DAQP_INF)
+    lower = np.maximum(lo, -DAQP_INF)
+    sense = np.zeros(2 * n, dtype=np.int32)
+    x, _, flag, _ = daqp.solve(p_dense, q, e, upper, lower, sense)
+    if flag in DAQP_OPTIMAL:
+        return np.asarray(x, dtype=float), "daqp: optimal"
+    status = "primal infeasible" if flag == DAQP_INFEASIBLE else f"exit flag {flag}"
+    raise _status_error(status, "daqp")
 
 
 def _osqp_status(res: object, name: str) -> str:
@@ -289,8 +334,14 @@ def _refine_active_set(
 
 
 def _reduced_data(
-    lin: Linearisation, lb: np.ndarray, ub: np.ndarray, params: MinCurvParams
+    lin: Linearisation,
+    lb: np.ndarray,
+    ub: np.ndarray,
+    params: MinCurvParams,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(P, q, E, l, u) of the reduced QP; ``prior`` = (weights w_c m (N,), offsets ᾱ (N,))
+    adds the consistency term of :mod:`.prior`."""
     e = lin.E
     assert e is not None
     n = e.shape[0]
@@ -298,6 +349,10 @@ def _reduced_data(
     p_dense = 2.0 * w * (e.T @ e)
     p_dense[np.diag_indices(n)] += 2.0 * params.ridge
     q = 2.0 * w * shift * (e.T @ lin.kappa_ref)
+    if prior is not None:
+        weights, offsets = prior
+        p_dense[np.diag_indices(n)] += 2.0 * weights
+        q = q - 2.0 * weights * offsets
     inf = np.inf
     kb = params.kappa_bound
     klo = np.full(n, -inf) if kb is None else -kb - lin.kappa_ref

@@ -1,21 +1,30 @@
 r"""Planner ``local-two-stage``: the paper's headline method, racing from the LiDAR alone.
 
-Every planner step (25 Hz), with only the scan and the measured speed v_0:
+Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw rate r):
 
 1. **Local map** (perception). Algorithm 1 (:func:`lmrace.core.localmap.extract`) turns the
-   scan into a centre line c_j with widths [w_r, w_l], in the vehicle frame (x forward).
+   scan into a centre line with widths [w_r, w_l], in the vehicle frame (x forward), with
+   :data:`PLANNER_LOCALMAP`'s thresholds. With ``map_memory`` the part of the previous
+   step's map beyond the new map's end, moved by odometry (an arc at v_0 with yaw rate r
+   over one period), is appended when the two agree
+   (:mod:`lmrace.core.localmap_fusion`): the end of what the planner knows then only moves
+   forward, instead of jumping back and forth with the visible range.
 2. **Minimum-curvature path.** The car is prepended to the centre line as node 0
    (:func:`anchor_reference`, nodes behind it dropped) and the open minimum-curvature QP
-   (:class:`MinCurvSolver`, the cached OSQP fast path) is solved with the start pinned to
-   the car, (0, 0), along its heading 0; the corridor is the local widths minus
-   ``path_exclusion`` / 2 on each side and |κ| ≤ ``kappa_bound``.
-3. **Speed profile.** Forward-backward (:func:`speed_profile`) on the path's numerical
-   curvature with friction ``mu``, starting at the measured speed, v(0) ≤ v_0, and ending
-   at the **end speed** of the visible map (below).
-4. **Pure pursuit** on the path from the car, lookahead l_d = l_c + l_s v_0; the speed
-   command is the profile a preview distance l_p + t_p v_0 ahead of the car (the
-   simulator's speed controller lags by 1/k_p ≈ 0.2 s, so a command read at the car arrives
-   late, and at a standstill the profile at the car is the measured 0 m/s).
+   (:class:`MinCurvSolver`, DAQP's dense active set by default) is solved with the start
+   pinned to the car along its heading (``start_anchor``); the corridor is the widths
+   minus ``path_exclusion`` / 2 on each side and |κ| ≤ ``kappa_bound``. The consistency
+   term w_c Σ (α_i - ᾱ_i)² (``consistency_weight``, :mod:`lmrace.core.mincurv.prior`)
+   keeps the path near the previous one, moved by odometry, so that it does not twitch
+   with every new scan.
+3. **Speed profile.** Forward-backward (:func:`speed_profile`) on the path's curvature
+   with friction ``mu``, ending at the **end speed** of the map (below).
+4. **Pure pursuit** on the path from the car, lookahead l_d = l_c + l_s v_0. The speed
+   command is the profile a preview distance l_p + t_p v_0 ahead of the car, capped by the
+   steering speed cap √(a L / tan|δ|) (the car may be off the path and must be able to
+   drive the arc it is commanded), held within v_0 + a_machine ``speed_headroom`` of the
+   measured speed, and passed through a first-order filter of time constant
+   ``speed_filter`` (below).
 
 End speed of the visible map (``end_speed``)
 --------------------------------------------
@@ -36,25 +45,49 @@ The alternatives are configurable (``free``: v_max, the author's, which assumes 
 straight beyond every horizon; ``stop``: 0). ``benchmarks/local_planner_options.py``
 races each choice and prints its lap times.
 
+Why the commands were restless, and what each option does about it
+-------------------------------------------------------------------
+Measured per step with :meth:`LocalTwoStage.snapshot` (``benchmarks/local_planner_options.py``
+races the options one by one and prints lap time, lateral acceleration and the mean
+command change per step):
+
+* the walls of the public F1TENTH tracks are ~2.45 m apart, at the author's ``w_max``
+  of 2.5 m, so the visible part of the map collapsed in every other scan and the map was
+  projected at the nominal 1.8 m: :data:`PLANNER_LOCALMAP` (measured projection width,
+  ``w_max`` 3 m);
+* each new map moved the path by centimetres: ``consistency_weight``;
+* the path started at the car but along the chord to the next node, not the car's
+  heading, so pure pursuit drove a tighter arc than the profile braked for and only the
+  steering cap kept the car on the track (``start_anchor="car"`` puts the join in the
+  path, where the profile sees it);
+* a short lookahead amplified the path's motion into steering: ``lookahead_*``;
+* the end of the map jumped back and forth with the visible range: ``map_memory``;
+* the free profile's v_max and a steering cap relaxing out of a corner asked for speeds
+  the car could not reach within a step: ``speed_headroom``;
+* what remains is the scan-to-scan replanning itself, at 25 Hz, far above the 0.21 s lag
+  of the car's speed loop, which cannot follow it anyway: ``speed_filter`` removes it
+  from the command (a first-order filter; it delays a braking command by about its time
+  constant, which the profile's braking at μ a_x,max, well below the tyres' limit, covers).
+
 Curvature for the speed profile
 -------------------------------
-The profile reads the path's curvature from chords over ``curvature_window`` (3 m; the
-global planner's raceline uses 2 m on its 0.2 m spacing): a wider window smooths the
-curvature noise of a path planned on a fresh, noisy local map, so the profile does not
-brake for kinks that pure pursuit with its lookahead never drives. ``laps.csv`` records the
-lateral acceleration each lap really reached, so the comparison with the global planner
-shows the aggressiveness as well as the lap time.
+The profile reads the path's curvature from chords over ``curvature_window`` (2 m, as the
+global planner's raceline): it smooths the curvature noise of a path planned on a fresh
+local map, so the profile does not brake for kinks that pure pursuit with its lookahead
+never drives (``profile_curvature`` can use the QP's exact spline curvature instead).
+``laps.csv`` records the lateral acceleration each lap really reached, so the comparison
+with the global planner shows the aggressiveness as well as the lap time.
 
 Failures
 --------
 A failed QP (infeasible, too narrow, crossed normals, solver failure) is counted
 (``qp_failures``) and the step falls back, in this order, to (a) the previous path and
-speed profile moved into the new vehicle frame by dead reckoning (kinematic bicycle with
-the last command and the measured speed over one planner period), if at least
+speed profile moved into the new vehicle frame by odometry, if at least
 ``min_fallback_length`` of it remains ahead of the car; (b) the local centre line with its
 own speed profile; (c) a straight stop command when the map is empty. Each fallback is
 counted per lap (``fallback_previous``, ``fallback_centreline``, ``fallback_stop``; their
-sum is ``fallbacks``), so none is hidden.
+sum is ``fallbacks``), so none is hidden; so are the steps whose map the memory extended
+(``memory_extended``) and those whose map contradicted it (``memory_rejected``).
 """
 
 from __future__ import annotations
@@ -68,7 +101,16 @@ import numpy as np
 from lmrace.core.config import PlannerConfig
 from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
-from lmrace.core.mincurv import MinCurvParams, MinCurvSolver, TrajoptError, anchor_reference
+from lmrace.core.localmap_fusion import fuse, move
+from lmrace.core.mincurv import (
+    CrossedNormalsError,
+    InfeasibleError,
+    MinCurvParams,
+    MinCurvResult,
+    MinCurvSolver,
+    TrajoptError,
+    anchor_reference,
+)
 from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
 from lmrace.core.speed import SpeedLimits, speed_profile
 from lmrace.core.timing import Timers
@@ -77,16 +119,33 @@ from lmrace.core.trajopt import numerical_heading_curvature
 MIN_PATH_POINTS = 3
 """Fewest path nodes a plan can be built on (-)."""
 
+REPAIR_MARGIN = 0.05
+"""A corridor narrowed by a repair keeps at least this half-width beyond the exclusion (m)."""
+
+PLANNER_LOCALMAP = LocalMapParams(w_max=3.0, width_source="measured")
+"""The planner's local-map thresholds: Algorithm 1's defaults except that the unseen wall
+is projected at the width measured in the scan, and pairs up to 3 m wide are visible
+track. The public F1TENTH tracks are ~2.45 m wide between their walls, right at the
+author's ``w_max`` of 2.5 m: pairs then flicker between visible and not from one scan to
+the next, the visible part of the map collapses to a metre in every other scan, and the
+nominal 1.8 m projection moves the centre line sideways each time."""
+
 
 @dataclass(frozen=True)
 class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
-    """Parameters of ``local-two-stage`` (defaults: the paper author's, bugs fixed)."""
+    """Parameters of ``local-two-stage``: the paper author's values with his bugs fixed,
+    and lmrace's choices for smooth commands (each marked with the author's value;
+    ``configs/author.yaml`` restores them)."""
 
     kappa_bound: float = 0.8
     """Curvature bound of the QP (1/m)."""
     qp_ridge: float = 0.01
     """Tikhonov weight on |alpha|^2 in the QP (1/m^4): makes the solution unique on
     straights and conditions the problem for the first-order solver."""
+    qp_solver: Literal["daqp", "osqp"] = "daqp"
+    """Solver of the per-step QP: DAQP's dual active set (exact, flat time per step) or
+    the cached, warm-started OSQP with its exact active-set step (see
+    :mod:`lmrace.core.mincurv.solvers`)."""
     path_exclusion: float = 1.0
     """Corridor width excluded from the local widths, half on each side (m)."""
     end_speed: Literal["corner", "stop", "free"] = "corner"
@@ -98,10 +157,12 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
     the end condition) and the car accelerates as fast as its own controller allows."""
     end_kappa: float = 0.8
     """Sharpest curvature assumed possible beyond the visible map, for ``corner`` (1/m)."""
-    lookahead_const: float = 0.3
-    """Constant part l_c of the pure-pursuit lookahead (m)."""
-    lookahead_speed: float = 0.2
-    """Speed gain l_s of the lookahead (s); the author's 1.6 v / 8."""
+    lookahead_const: float = 0.6
+    """Constant part l_c of the pure-pursuit lookahead (m; the author's 0.3)."""
+    lookahead_speed: float = 0.15
+    """Speed gain l_s of the lookahead (s; the author's 1.6 v / 8 = 0.2). A path planned on
+    a fresh local map moves a little every scan; pure pursuit's gain on that motion falls
+    with the square of the lookahead, so a longer one steers more smoothly."""
     wheelbase: float = 0.33
     """Wheelbase of the pure-pursuit geometry (m)."""
     max_steer: float = 0.4
@@ -110,23 +171,65 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
     """The speed command is the profile preview_const + preview_speed * v ahead of the car (m)."""
     preview_speed: float = 0.0
     """Speed gain of the speed-command preview distance (s)."""
-    start_anchor: Literal["car", "car_position", "centreline"] = "car_position"
+    start_anchor: Literal["car", "car_position", "centreline"] = "car"
     """Where the path starts: at the car along its heading (``car``); at the car with the
-    heading of the chord to the next node (``car_position``); or pinned to the first local
-    centre point with the centre line's heading, ~1 m behind the car (``centreline``, the
-    author's). The car pursues the path from wherever it is."""
+    heading of the chord to the next node (``car_position``: pure pursuit then drives a
+    tighter arc than the path has, which the profile does not see); or pinned to the first
+    local centre point with the centre line's heading, ~1 m behind the car
+    (``centreline``, the author's). The car pursues the path from wherever it is."""
     anchor_gap: float = 1.0
     """Centre-line nodes closer than this ahead of the car are dropped when the car is
     prepended, leaving the path room to turn from the car's heading (m)."""
-    steer_cap_accel: float = 11.772
+    steer_cap_accel: float = 9.5
     """Lateral acceleration of the steering speed cap v <= sqrt(a L / tan|delta|) (m/s^2;
     0 = off). The car may be off the path (joining it, or on the far side of a hairpin)
-    and must be able to drive the arc pure pursuit commands; the default is the author's
-    global planner's 1.2 g."""
-    curvature_window: float = 3.0
-    """Chord window of the numerical curvature that feeds the speed profile (m)."""
+    and must be able to drive the arc pure pursuit commands. The arc is the kinematic
+    one; the car understeers, so the lateral acceleration it really reaches at the cap is
+    lower (the author's global planner: 1.2 g = 11.77)."""
+    speed_filter: float = 0.2
+    """Time constant τ of the first-order filter on the speed command,
+    v_k = v_k-1 + Δt / (τ + Δt) (v_raw - v_k-1) (s; 0 = off, the author's): it removes the
+    scan-to-scan replanning from the command (see the module docstring)."""
+    speed_headroom: float = 0.21
+    """The speed command is at most v_0 + a_machine * speed_headroom above the measured
+    speed v_0 (s; 0 = off, the author's). The simulator's speed loop accelerates at
+    k_p (v_cmd - v) with 1/k_p ≈ 0.21 s, so this headroom still asks for the motor's full
+    acceleration, but a command that cannot be reached within a step (the free profile's
+    v_max on a straight, a steering cap relaxing as the wheel straightens) no longer jumps
+    ahead of the car and back."""
+    curvature_window: float = 2.0
+    """Chord window of the numerical curvature that feeds the speed profile (m; was 3)."""
+    profile_curvature: Literal["numerical", "spline", "max"] = "numerical"
+    """Curvature the speed profile brakes for: the path's ``numerical`` chord curvature
+    over ``curvature_window`` (smooth, but it flattens a sharp bend near the car, where
+    the path turns from the car's heading onto the racing line, and pure pursuit then
+    drives an arc much tighter than the profile assumed); the QP's exact ``spline``
+    curvature at the nodes; or the larger of the two at every node (``max``)."""
     min_fallback_length: float = 1.0
     """Shortest remainder of the previous plan that may still be followed (m)."""
+    qp_retries: int = 2
+    """Repairs of a failed QP before it counts as a failure (-; 0: none, the author's):
+    a pinned heading freed, crossing corridor segments narrowed (``LocalTwoStage._solve``)."""
+    consistency_weight: float = 3.0
+    """Weight w_c of the consistency term that keeps the new path near the previous one,
+    moved by odometry (:mod:`lmrace.core.mincurv.prior`) (1/m⁴; 0 = off, the author's).
+    A 1 cm move of a node then costs 3e-4, as much as a curvature of 0.017 1/m at it, so
+    the path still follows a new map where its shape asks for it but no longer twitches
+    by centimetres with each scan."""
+    map_memory: bool = True
+    """Extend each new local map with the part of the previous one beyond its end, moved
+    by odometry, when the two agree (:mod:`lmrace.core.localmap_fusion`; False: every
+    step plans on its own scan alone, the author's)."""
+    memory_tolerance: float = 0.4
+    """Largest distance between the new map and the moved previous one where they
+    overlap, beyond which the previous map is dropped (m)."""
+    memory_max_heading: float = 0.5
+    """Largest angle between their directions where the new map ends (rad)."""
+    memory_max_length: float = 20.0
+    """The extended centre line is cut at this length (m): ~50 QP nodes."""
+    odometry: Literal["yaw_rate", "steer"] = "yaw_rate"
+    """How the previous plan is moved into the new vehicle frame: by the measured yaw rate
+    (the IMU) or by the kinematic bicycle on the last steering command."""
 
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
         "kappa_bound": (0.01, 10.0), "qp_ridge": (0.0, 100.0), "path_exclusion": (0.0, 5.0),
@@ -134,11 +237,15 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
         "lookahead_speed": (0.0, 5.0), "wheelbase": (0.05, 5.0), "max_steer": (0.01, 1.5),
         "preview_const": (0.0, 20.0), "preview_speed": (0.0, 5.0), "anchor_gap": (0.0, 10.0),
         "steer_cap_accel": (0.0, 100.0), "curvature_window": (0.1, 50.0),
-        "min_fallback_length": (0.0, 50.0),
+        "min_fallback_length": (0.0, 50.0), "consistency_weight": (0.0, 100.0),
+        "speed_headroom": (0.0, 10.0), "speed_filter": (0.0, 10.0),
+        "memory_tolerance": (0.01, 10.0),
+        "memory_max_heading": (0.01, 3.1), "memory_max_length": (1.0, 100.0),
+        "qp_retries": (0, 10),
     }  # fmt: skip
     """Sensible ranges (checked by the configuration loader)."""
-    localmap: LocalMapParams = field(default_factory=LocalMapParams)
-    """Parameters of the local-map extraction."""
+    localmap: LocalMapParams = field(default_factory=lambda: PLANNER_LOCALMAP)
+    """Parameters of the local-map extraction (:data:`PLANNER_LOCALMAP`)."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -153,7 +260,8 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
         bad += [f"{name} must be > 0" for name in positive if not getattr(self, name) > 0]
         non_negative = ("path_exclusion", "preview_const", "preview_speed", "qp_ridge",
                         "anchor_gap", "lookahead_speed", "steer_cap_accel",
-                        "min_fallback_length")  # fmt: skip
+                        "min_fallback_length", "consistency_weight",
+                        "speed_headroom", "speed_filter")  # fmt: skip
         bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
         if bad:
             raise ValueError("; ".join(bad))
@@ -181,6 +289,10 @@ class LocalPlan:
     speeds: np.ndarray
     source: str
     planned_time: float = 0.0
+    reference: np.ndarray | None = None
+    """(m, 2) the centre line planned on: the local map's, extended by the memory."""
+    reference_widths: np.ndarray | None = None
+    """(m, 2) its half-widths [right, left] (m)."""
 
 
 class LocalTwoStage:
@@ -193,6 +305,9 @@ class LocalTwoStage:
         "fallback_previous",
         "fallback_centreline",
         "fallback_stop",
+        "qp_repairs",
+        "memory_extended",
+        "memory_rejected",
     )
 
     def __init__(
@@ -212,6 +327,7 @@ class LocalTwoStage:
             vehicle_width=config.path_exclusion,
             kappa_bound=config.kappa_bound,
             ridge=config.qp_ridge,
+            backend=config.qp_solver,
         )
         self.speed_params = config.speed_params()
         if config.end_speed == "corner":
@@ -230,6 +346,10 @@ class LocalTwoStage:
         self.counts = dict.fromkeys(self.COUNTERS, 0)
         self._previous: LocalPlan | None = None
         self._last_action = Action(0.0, 0.0)
+        self._motion = (0.0, 0.0, 0.0)
+        """Motion (dx, dy, dyaw) of the car since the previous plan, in its frame then."""
+        self._memory: tuple[np.ndarray, np.ndarray] | None = None
+        """The previous step's reference (centre, widths), in its vehicle frame."""
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)
@@ -238,6 +358,7 @@ class LocalTwoStage:
         with self.timers.section("perception"):
             local_map = extract(obs.scan, self.angles, self.config.localmap)
         with self.timers.section("planning"):
+            self._motion = self._odometry(obs)
             plan = self.plan_on(local_map, obs.speed)
             action = self.track(plan, obs.speed)
         self._previous = plan
@@ -249,28 +370,55 @@ class LocalTwoStage:
         return self._previous
 
     # ------------------------------------------------------------------ stages
+    def _reference(self, local_map: LocalMap) -> tuple[np.ndarray, np.ndarray]:
+        """The centre line and widths to plan on: the local map's, extended by the moved
+        memory of the previous step (``map_memory``), and remembered for the next."""
+        cfg = self.config
+        memory = self._memory
+        self._memory = None
+        if local_map.n < 2:
+            return local_map.centre, local_map.widths
+        centre, widths = local_map.centre, local_map.widths
+        if cfg.map_memory:
+            moved = None if memory is None else (self._moved(memory[0]), memory[1])
+            fused = fuse(
+                centre,
+                widths,
+                moved,
+                tolerance=cfg.memory_tolerance,
+                max_heading=cfg.memory_max_heading,
+                spacing=cfg.localmap.centre_spacing,
+                max_length=cfg.memory_max_length,
+            )
+            if fused.appended:
+                self.counts["memory_extended"] += 1
+            if not fused.consistent:
+                self.counts["memory_rejected"] += 1
+            centre, widths = fused.centre, fused.widths
+            self._memory = (centre, widths)
+        return centre, widths
+
     def plan_on(self, local_map: LocalMap, speed: float) -> LocalPlan:
         """Racing line and speed profile on ``local_map`` (with the fallback chain)."""
         cfg = self.config
-        if local_map.n >= MIN_PATH_POINTS:
+        centre, ref_widths = self._reference(local_map)
+        if centre.shape[0] >= MIN_PATH_POINTS:
             try:
                 if cfg.start_anchor in ("car", "car_position"):
-                    points, widths = anchor_reference(
-                        local_map.centre, local_map.widths, min_gap=cfg.anchor_gap
-                    )
+                    points, widths = anchor_reference(centre, ref_widths, min_gap=cfg.anchor_gap)
                     heading: float | None = 0.0 if cfg.start_anchor == "car" else None
                 else:
-                    points, widths, heading = local_map.centre, local_map.widths, None
+                    points, widths, heading = centre, ref_widths, None
                 if points.shape[0] < MIN_PATH_POINTS:
                     raise TrajoptError("local map ends at the car")
-                result = self.mincurv.solve(
-                    points, widths, closed=False, start_heading=heading, pin_start=True
+                result = self._solve(points, widths, heading)
+                speeds, t_plan = self._profile(result.points, speed, result.kappa)
+                return LocalPlan(
+                    local_map, result.points, speeds, "raceline", t_plan, centre, ref_widths
                 )
-                speeds, t_plan = self._profile(result.points, speed)
-                return LocalPlan(local_map, result.points, speeds, "raceline", t_plan)
             except TrajoptError:
                 self.counts["qp_failures"] += 1
-        previous = self._shifted_previous(speed)
+        previous = self._shifted_previous()
         if previous is not None:
             self._count("fallback_previous")
             return LocalPlan(local_map, previous.path, previous.speeds, "previous")
@@ -285,12 +433,54 @@ class LocalTwoStage:
         stop = np.array([[0.0, 0.0], [cfg.min_fallback_length, 0.0]])
         return LocalPlan(local_map, stop, np.zeros(2), "stop")
 
+    def _solve(
+        self, points: np.ndarray, widths: np.ndarray, heading: float | None
+    ) -> MinCurvResult:
+        """The QP on the anchored reference, with up to ``qp_retries`` repairs.
+
+        A pinned start heading the curvature bound cannot turn from (the car well off the
+        racing line in a hairpin) makes the QP infeasible: the retry frees the heading (the
+        path then starts along the chord to the next node). Corridor segments that cross
+        (a corridor wider than a tight bend's radius) are narrowed halfway towards the
+        exclusion at the nodes involved. Each repair is counted (``qp_repairs``); only a QP
+        that still fails is a failure.
+        """
+        cfg = self.config
+        prior = self._moved_previous_path() if cfg.consistency_weight > 0 else None
+        widths = widths.copy()
+        for attempt in range(cfg.qp_retries + 1):
+            try:
+                return self.mincurv.solve(
+                    points,
+                    widths,
+                    closed=False,
+                    start_heading=heading,
+                    pin_start=True,
+                    prior_path=prior,
+                    prior_weight=cfg.consistency_weight,
+                )
+            except InfeasibleError:
+                if attempt == cfg.qp_retries or heading is None:
+                    raise
+                heading = None
+            except CrossedNormalsError as err:
+                if attempt == cfg.qp_retries:
+                    raise
+                lo, hi = int(err.pairs.min()), int(err.pairs.max())
+                floor = 0.5 * cfg.path_exclusion + REPAIR_MARGIN
+                widths[lo : hi + 1] = np.maximum(0.5 * (widths[lo : hi + 1] + floor), floor)
+            self.counts["qp_repairs"] += 1
+        raise AssertionError("unreachable")  # pragma: no cover
+
     def _count(self, name: str) -> None:
         self.counts[name] += 1
         self.counts["fallbacks"] += 1
 
-    def _profile(self, path: np.ndarray, speed: float) -> tuple[np.ndarray, float]:
-        """Open forward-backward profile on ``path`` from the measured ``speed``."""
+    def _profile(
+        self, path: np.ndarray, speed: float, kappa_spline: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float]:
+        """Open forward-backward profile on ``path`` from the measured ``speed``;
+        ``kappa_spline`` (n,): the QP's exact curvature at the nodes, if there is one."""
         seg = np.diff(path, axis=0)
         ds = np.hypot(seg[:, 0], seg[:, 1])
         keep = np.concatenate([[True], ds > 1e-6])
@@ -303,6 +493,10 @@ class LocalTwoStage:
             psi_window=self.config.curvature_window / 2.0,
             kappa_window=self.config.curvature_window,
         )
+        mode = self.config.profile_curvature
+        if kappa_spline is not None and mode != "numerical":
+            exact = np.abs(kappa_spline[keep])
+            kappa = exact if mode == "spline" else np.maximum(np.abs(kappa), exact)
         prof = speed_profile(
             kappa,
             ds,
@@ -316,19 +510,36 @@ class LocalTwoStage:
         speeds[~keep] = prof.v[np.cumsum(keep)[~keep] - 1]
         return speeds, prof.lap_time
 
-    def _shifted_previous(self, speed: float) -> LocalPlan | None:
-        """The previous plan moved into the current vehicle frame (kinematic dead reckoning)."""
+    def _odometry(self, obs: ScanObservation) -> tuple[float, float, float]:
+        """Motion (dx, dy, dyaw) (m, m, rad) of the car over one planner period, in its
+        frame at the previous step: an arc at the measured speed with the measured yaw
+        rate (``odometry="yaw_rate"``) or the kinematic bicycle's on the last command."""
+        dt = self.period
+        v = max(float(obs.speed), 0.0)
+        if self.config.odometry == "yaw_rate":
+            dyaw = float(obs.yaw_rate) * dt
+        else:
+            dyaw = v * math.tan(self._last_action.steer) / self.config.wheelbase * dt
+        return v * dt * math.cos(dyaw / 2), v * dt * math.sin(dyaw / 2), dyaw
+
+    def _moved(self, path: np.ndarray) -> np.ndarray:
+        """(n, 2) points of the previous vehicle frame in the current one (odometry)."""
+        return move(path, self._motion)
+
+    def _moved_previous_path(self) -> np.ndarray | None:
+        """The previous racing line in the current vehicle frame, or None."""
+        prev = self._previous
+        if prev is None or prev.source != "raceline":
+            return None
+        return self._moved(prev.path)
+
+    def _shifted_previous(self) -> LocalPlan | None:
+        """The previous plan moved into the current vehicle frame (dead reckoning)."""
         prev = self._previous
         if prev is None or prev.source == "stop":
             return None
         cfg = self.config
-        dt = self.period
-        v = max(float(speed), 0.0)
-        dyaw = v * math.tan(self._last_action.steer) / cfg.wheelbase * dt
-        dx, dy = v * dt * math.cos(dyaw / 2), v * dt * math.sin(dyaw / 2)
-        c, s = math.cos(dyaw), math.sin(dyaw)
-        rel = prev.path - np.array([dx, dy])
-        path = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+        path = self._moved(prev.path)
         ahead = path[:, 0] > 0.0
         if not ahead.any():
             return None
@@ -351,7 +562,21 @@ class LocalTwoStage:
         v_cmd = self._speed_command(plan, i, t, speed)
         if cfg.steer_cap_accel > 0:
             v_cmd = min(v_cmd, steer_speed_cap(steer, cfg.steer_cap_accel, cfg.wheelbase))
-        return Action(steer, v_cmd)
+        return Action(steer, self._shape_speed(v_cmd, speed))
+
+    def _shape_speed(self, v_raw: float, speed: float) -> float:
+        """The speed command from the raw one (m/s): filtered with time constant
+        ``speed_filter`` and held within ``v_0 + a_machine * speed_headroom``; the filter
+        runs on the held value and starts from the measured speed v_0 at a lap's first step."""
+        cfg = self.config
+        v_0 = max(float(speed), 0.0)
+        v_cmd = v_raw
+        if cfg.speed_filter > 0:
+            before = self._last_action.speed if self._previous is not None else v_0
+            v_cmd = before + self.period / (cfg.speed_filter + self.period) * (v_raw - before)
+        if cfg.speed_headroom > 0:
+            v_cmd = min(v_cmd, v_0 + cfg.a_machine * cfg.speed_headroom)
+        return v_cmd
 
     def _speed_command(self, plan: LocalPlan, i: int, t: float, speed: float) -> float:
         """Profile speed ``preview_const + preview_speed * v`` metres ahead of the car."""

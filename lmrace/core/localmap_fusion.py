@@ -1,0 +1,148 @@
+r"""Keep what the previous local map saw beyond the end of the new one (map memory).
+
+One scan sees the track only as far as the walls are in line of sight: in a bend the
+local map (:func:`lmrace.core.localmap.extract`) ends where the inner wall hides the
+track, and from one scan to the next that end jumps back and forth by metres. A planner
+that brakes for the end of what it sees then brakes and releases in turn. But the track
+does not disappear because it is hidden: the part of the previous map beyond the new
+map's end is still valid, moved into the new vehicle frame by odometry. :func:`fuse`
+appends it to the new map when the two agree:
+
+1. **Moved memory.** The previous (fused) centre line and widths, in the previous vehicle
+   frame, are moved by the car's motion (dx, dy, dyaw) over the step (:func:`move`).
+2. **Consistency check.** Every point of the new map that overlaps the memory (projects
+   onto its interior) must lie within ``tolerance`` of it, and where the new map ends (at
+   arc length s* along the memory) the memory's direction must agree with the new map's
+   last chord within ``max_heading``. A new map that reaches beyond the memory's end needs
+   no extension. A new map that contradicts the memory (a different
+   wall chosen, the memory itself wrong) replaces it: nothing is appended, and the
+   contradiction is counted by the caller.
+3. **Extension.** Memory points beyond s* + ``spacing`` / 2 are appended, up to a total
+   length of ``max_length``; their widths come along.
+
+The fused map then ends no closer than the memory did (less the distance driven), so its
+end only moves forward as the track is revealed, and the speed profile that brakes for
+it cannot oscillate with the visible range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["Fusion", "fuse", "move"]
+
+_EPS = 1e-9
+"""Segment lengths below this are treated as zero (m)."""
+
+
+@dataclass(frozen=True)
+class Fusion:
+    """The outcome of :func:`fuse`.
+
+    Attributes:
+        centre: (m, 2) fused centre line, the new map's points first (m).
+        widths: (m, 2) its half-widths [right, left] (m).
+        appended: number of memory points appended (0: the new map alone).
+        consistent: False when the memory contradicted the new map (and was dropped).
+    """
+
+    centre: np.ndarray
+    widths: np.ndarray
+    appended: int
+    consistent: bool
+
+
+def move(points: np.ndarray, motion: tuple[float, float, float]) -> np.ndarray:
+    """(n, 2) points of the previous vehicle frame expressed in the current one.
+
+    Args:
+        points: (n, 2) points (m).
+        motion: (dx, dy, dyaw) of the car over the step, in the previous frame (m, m, rad).
+    """
+    dx, dy, dyaw = motion
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    rel = points - np.array([dx, dy])
+    return np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+
+
+@njit(cache=True)
+def _project(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest points of ``poly`` (p >= 2, 2) to ``points`` (k, 2): (distance (k,) m,
+    arc length along ``poly`` (k,) m, interior (k,) bool: the projection is not clamped
+    to an end)."""
+    k, p = points.shape[0], poly.shape[0]
+    s_nodes = np.zeros(p)
+    for j in range(p - 1):
+        s_nodes[j + 1] = s_nodes[j] + np.hypot(
+            poly[j + 1, 0] - poly[j, 0], poly[j + 1, 1] - poly[j, 1]
+        )
+    dist, s, interior = np.empty(k), np.empty(k), np.zeros(k, dtype=np.bool_)
+    for i in range(k):
+        best, best_s = np.inf, 0.0
+        for j in range(p - 1):
+            ex, ey = poly[j + 1, 0] - poly[j, 0], poly[j + 1, 1] - poly[j, 1]
+            rx, ry = points[i, 0] - poly[j, 0], points[i, 1] - poly[j, 1]
+            len2 = ex * ex + ey * ey
+            t = (rx * ex + ry * ey) / max(len2, _EPS)
+            t = min(max(t, 0.0), 1.0)
+            dx, dy = rx - t * ex, ry - t * ey
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best, best_s = d2, s_nodes[j] + t * np.sqrt(len2)
+        dist[i], s[i] = np.sqrt(best), best_s
+        interior[i] = 0.0 < best_s < s_nodes[p - 1]
+    return dist, s, interior
+
+
+def fuse(
+    centre: np.ndarray,
+    widths: np.ndarray,
+    memory: tuple[np.ndarray, np.ndarray] | None,
+    *,
+    tolerance: float,
+    max_heading: float,
+    spacing: float,
+    max_length: float,
+) -> Fusion:
+    """The new local map extended by the moved memory beyond its end (module docstring).
+
+    Args:
+        centre: (n, 2) the new map's centre line, rear to front (m), n >= 2.
+        widths: (n, 2) its half-widths [right, left] (m).
+        memory: (centre (p, 2), widths (p, 2)) of the previous fused map, already moved
+            into this frame (:func:`move`), or None.
+        tolerance: largest distance between the new map and the memory where they
+            overlap (m).
+        max_heading: largest angle between their directions at the join (rad).
+        spacing: node spacing of the maps (m).
+        max_length: the fused centre line is cut at this arc length (m).
+    """
+    alone = Fusion(centre, widths, 0, True)
+    if memory is None or memory[0].shape[0] < 2 or centre.shape[0] < 2:
+        return alone
+    mem_c, mem_w = memory
+    dist, s_new, interior = _project(np.ascontiguousarray(centre), np.ascontiguousarray(mem_c))
+    if np.any(dist[interior] > tolerance):
+        return Fusion(centre, widths, 0, False)
+    seg = np.diff(mem_c, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    s_mem = np.concatenate([[0.0], np.cumsum(seg_len)])
+    beyond = s_mem > s_new[-1] + 0.5 * spacing
+    if not interior[-1] or not beyond.any():
+        return alone  # the new map reaches as far as the memory (or farther)
+    j = min(int(np.searchsorted(s_mem, s_new[-1], side="right")) - 1, seg.shape[0] - 1)
+    end_dir = centre[-1] - centre[-2]
+    cos = float(seg[j] @ end_dir) / max(seg_len[j] * float(np.hypot(*end_dir)), _EPS)
+    if cos < math.cos(max_heading):
+        return Fusion(centre, widths, 0, False)
+    new_len = float(np.hypot(*np.diff(centre, axis=0).T).sum())
+    extra_s = s_mem[beyond] - s_new[-1]
+    keep = extra_s <= max_length - new_len
+    if not keep.any():
+        return alone
+    tail_c, tail_w = mem_c[beyond][keep], mem_w[beyond][keep]
+    return Fusion(np.vstack([centre, tail_c]), np.vstack([widths, tail_w]), tail_c.shape[0], True)
