@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from lmrace import __version__
 from lmrace.core.report.build import README_BEGIN, README_END
 from lmrace.core.report.collect import label
 
@@ -63,8 +64,9 @@ def test_report_rewrites_the_readme_table(results, tmp_path):
     proc = lmrace("report", str(results), "--out", str(tmp_path / "r"), "--readme", str(readme))
     assert proc.returncode == 0, proc.stderr
     text = readme.read_text()
-    assert "old" not in text and text.endswith("tail\n")
+    assert "\nold\n" not in text and text.endswith("tail\n")
     assert "| local-two-stage (mu 0.6) |" in text and "a_y p99" in text
+    assert "run folders" in text and f"lmrace {__version__}" in text  # what the table was made from
 
 
 EXPERIMENT = """\

@@ -2,7 +2,7 @@
 # (lap 0 from the start pose, then random starts shared by every planner). Each planner is
 # raced at the paper's friction and at the other one, so every comparison with the paper
 # can be made at equal mu.
-description: "Table II: lap times of the two-stage planners and Follow-The-Gap"
+description: "Table II: lap times of the two-stage, MPCC and Follow-The-Gap planners at both frictions"
 config: ../paper.yaml
 maps: [aut, esp, gbr]
 laps: 5

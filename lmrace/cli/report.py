@@ -102,7 +102,7 @@ def report(
         if built.summary is None:
             raise LmraceError("--readme: the results hold no race to tabulate")
         try:
-            update_readme(readme, readme_table(built.summary))
+            update_readme(readme, readme_table(built.summary, sources=built.sources))
         except ValueError as exc:
             raise LmraceError(str(exc)) from None
     for line in built.absent:

@@ -33,15 +33,27 @@ MAX_SEED = 2**32 - 1
 
 
 def train(
-    algo: Annotated[str, typer.Option("--algo", help="td3 or sac.")] = "td3",
-    map_name: Annotated[str, typer.Option("--map", "-m", help="Training track.")] = "gbr",
+    algo: Annotated[str, typer.Option("--algo", metavar="ALGO", help="td3 or sac.")] = "td3",
+    map_name: Annotated[
+        str,
+        typer.Option(
+            "--map", "-m", metavar="TRACK", help="Training track (`lmrace maps list`) or its .yaml."
+        ),
+    ] = "gbr",
     steps: Annotated[
         int, typer.Option("--steps", min=1, max=MAX_STEPS, metavar="N", help="Environment steps.")
     ] = 60_000,
     seed: Annotated[
         int, typer.Option("--seed", min=0, max=MAX_SEED, metavar="N", help="Seed of the run.")
     ] = 12345,
-    out: Annotated[Path | None, typer.Option("--out", help="Output folder.")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            metavar="DIR",
+            help="Output folder [default: results/train_<algo>_<map>_<time>].",
+        ),
+    ] = None,
     force: ForceOption = False,
     config: ConfigOption = None,
     set_: SetOption = None,

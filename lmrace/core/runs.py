@@ -25,6 +25,7 @@ begins with a shorter one's laps).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import shutil
@@ -71,18 +72,29 @@ class RunFolderError(LmraceError):
 # --------------------------------------------------------------------------- identity
 
 
+@functools.cache
 def source_version() -> str:
-    """lmrace's version and, from a git checkout, its commit (``0.1.0+g1a2b3c4``)."""
+    """lmrace's version and, from a git checkout, its commit (``0.1.0+g1a2b3c4``), with
+    ``.d`` and a digest of the uncommitted changes to its tracked files when there are any
+    (``0.1.0+g1a2b3c4.d5e6f7a8b``): a run fingerprinted with it is only reused by the
+    same code."""
     root = Path(__file__).resolve().parents[2]
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=False,
-        )  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
+
+    def git(*args: str) -> subprocess.CompletedProcess[str] | None:
+        try:
+            return subprocess.run(["git", "-C", str(root), *args], capture_output=True,
+                                  text=True, timeout=5, check=False)  # fmt: skip
+        except (OSError, subprocess.SubprocessError):
+            return None
+
+    head = git("rev-parse", "--short=12", "HEAD")
+    if head is None or head.returncode != 0 or not head.stdout.strip():
         return __version__
-    commit = out.stdout.strip()
-    return f"{__version__}+g{commit}" if out.returncode == 0 and commit else __version__
+    version = f"{__version__}+g{head.stdout.strip()}"
+    diff = git("diff", "HEAD", "--", "lmrace")
+    if diff is not None and diff.returncode == 0 and diff.stdout:
+        version += ".d" + hashlib.sha256(diff.stdout.encode()).hexdigest()[:9]
+    return version
 
 
 def circuit_digest(circuit: Circuit) -> str:

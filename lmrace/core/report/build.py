@@ -55,6 +55,8 @@ class Report:
     files: list[Path] = field(default_factory=list)
     absent: list[str] = field(default_factory=list)
     summary: pd.DataFrame | None = None
+    sources: str = ""
+    """What the report was made from: run folders, code versions, machines (one line)."""
 
 
 def _pick(runs: Sequence[Run], map_name: str, planner: str, lap: int) -> Run | None:
@@ -117,12 +119,16 @@ def _behaviour_markdown(summary: pd.DataFrame) -> str:
     )  # fmt: skip
 
 
-def readme_table(summary: pd.DataFrame, maps: Sequence[str] = PAPER_MAPS) -> str:
+def readme_table(
+    summary: pd.DataFrame, maps: Sequence[str] = PAPER_MAPS, sources: str = ""
+) -> str:
     """The README's results table: lap time, a_y p99 and compute per planner and track,
-    beside the paper's time for the same planner and mu."""
+    beside the paper's time for the same planner and mu; ``sources`` (what it was made
+    from, :attr:`Report.sources`) is the line above it."""
     from lmrace.core.report.paper import paper_lap_time
 
-    lines = [
+    lines = [f"{sources}", ""] if sources else []
+    lines += [
         "| planner (mu) | "
         + " | ".join(f"{m} s (paper)" for m in maps)
         + " | a_y p99 (m/s^2) | ms/step |",
@@ -185,6 +191,7 @@ def write_report(folders: Sequence[Path], out: Path) -> Report:
     report = Report(out)
     lines = ["# lmrace report", ""]
     lines += _sources(runs)
+    report.sources = lines[2]
     if runs.races:
         lines += _races(runs, report)
     else:

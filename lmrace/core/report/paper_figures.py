@@ -65,22 +65,28 @@ def plot_normalised_lap_times(summary: pd.DataFrame, maps: Sequence[str], out: P
     fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(maps) + 0.5 * len(names)), 4.5))
     width = 0.8 / max(len(names), 1)
     for j, name in enumerate(names):
-        values = []
+        values, partial = [], []
         for m in maps:
             on_map = frame[(frame["map"] == m) & frame["lap_time_s"].notna()]
             mean = float(on_map["lap_time_s"].mean()) if len(on_map) else math.nan
             hit = on_map[on_map["name"] == name]
             values.append(float(hit["lap_time_s"].iloc[0]) / mean if len(hit) else math.nan)
+            partial.append(bool(len(hit)) and float(hit["completion"].iloc[0]) < 1.0)
         x = np.arange(len(maps)) + (j - (len(names) - 1) / 2) * width
-        ax.bar(x, values, width, label=name)
+        bars = ax.bar(x, values, width, label=name)
+        for bar, crashed in zip(bars, partial, strict=True):
+            if crashed:  # some laps crashed: the mean is of the completed ones only
+                bar.set_hatch("//")
     ax.axhline(1.0, color="black", lw=0.8)
     ax.set_xticks(np.arange(len(maps)), [m.upper() for m in maps])
     ax.set_ylabel("lap time / mean of the planners")
     lo = np.nanmin(ax.get_ylim()[0])
     ax.set_ylim(max(0.6, lo), None)
-    ax.legend(fontsize=8, ncol=2, loc="upper left")
+    legend = ax.legend(fontsize=8, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.08))
+    for handle in legend.legend_handles:  # the colour names the planner, not its crashes
+        handle.set_hatch(None)
     ax.grid(axis="y", alpha=0.3)
-    ax.set_title("Normalised lap times (mean of the completed laps)")
+    ax.set_title("Normalised lap times (mean of the completed laps; hatched: some laps crashed)")
     return _save(fig, out)
 
 
