@@ -40,6 +40,25 @@ def test_every_run_of_a_frontier_has_saturating_tyres_at_the_road_friction():
                for r in requests)  # fmt: skip
 
 
+def test_every_knob_and_fixed_setting_is_a_field_of_its_planner():
+    import dataclasses
+
+    from lmrace.core.planners.registry import planner_spec
+
+    for name, knob in KNOBS.items():
+        fields = {f.name for f in dataclasses.fields(planner_spec(name).config_cls)}
+        for key in (knob.key, *(item.split("=")[0] for item in knob.fixed)):
+            section, field = key.split(".")
+            assert section == "planner" and field in fields, (name, key)
+
+
+def test_fixed_settings_come_before_the_users_overrides():
+    _, requests = frontier_requests("ftg", ["a"], 0.7, seeds=1, laps=1,
+                                    overrides=("planner.fast_speed=4.0",))  # fmt: skip
+    order = list(requests[0].overrides)
+    assert order.index("planner.fast_speed=3.5") < order.index("planner.fast_speed=4.0")
+
+
 def test_the_physical_limit_grows_as_the_road_gets_slippery():
     track = load("lmr1", [BUNDLED_MAPS_DIR]).track
     dry, wet = physical_limit(track, 1.0), physical_limit(track, 0.5)

@@ -186,6 +186,14 @@ def test_continuous_speed_rule_keeps_the_lateral_acceleration():
     assert v * v * np.tan(0.2) / cfg.wheelbase == pytest.approx(cfg.lateral_accel)
 
 
+def test_a_gentler_speed_rule_is_gentler_at_full_lock_too():
+    assert planner()._speed(0.4) == planner().cfg.corner_speed  # the author's 3 m/s
+    gentle = planner(lateral_accel=4.0)
+    v = gentle._speed(-0.4)
+    assert v < gentle.cfg.corner_speed
+    assert v * v * np.tan(0.4) / gentle.cfg.wheelbase == pytest.approx(4.0, rel=1e-3)
+
+
 # ----------------------------------------------------------------- robustness
 
 

@@ -234,3 +234,17 @@ def test_commands_are_smoother_than_the_authors_on_a_bundled_track():
     smooth, plain = metrics["smooth"], metrics["plain"]
     assert smooth["speed_change_mean_mps"] < 0.7 * plain["speed_change_mean_mps"]
     assert smooth["steer_change_mean_rad"] < plain["steer_change_mean_rad"]
+
+
+def test_the_steering_cap_follows_the_assumed_friction():
+    from lmrace.core.control import steer_speed_cap
+
+    free = ("planner.speed_filter=0", "planner.speed_headroom=0")
+    scan = corridor_scan(y=0.6)  # off the middle: pure pursuit steers back
+    for mu in (0.5, 1.0):
+        p = planner(*free, f"planner.mu={mu}", "planner.steer_cap_share=0.2")
+        action = p.plan(ScanObservation(scan, 2.0))
+        cap = steer_speed_cap(action.steer, 0.2 * mu * p.config.ay_max, p.config.wheelbase)
+        assert abs(action.steer) > 0.03 and action.speed == pytest.approx(cap)
+    with pytest.raises(Exception, match="steer_cap_share"):
+        planner("planner.steer_cap_share=-1")

@@ -63,10 +63,24 @@ def test_small_slips_agree_with_the_linear_tyres(slip_deg):
         assert force == pytest.approx(k * slip, rel=0.01)
     # and the axle forces of the model at that front slip (the car going straight)
     f_f, f_r = car.g * car.lr, car.g * car.lf
-    fy_f, _ = axle_forces(slip, 3.0, 0.0, 0.0, 0.0, f_f, f_r, car.mu, car.m, car.wheelbase,
-                          car.lf, car.lr, car.C_Sf, car.C_Sr, car.g, car.tyre_shape)  # fmt: skip
+    fy_f, _, a = axle_forces(slip, 3.0, 0.0, 0.0, 0.0, f_f, f_r, car.h, car.mu, car.m,
+                             car.wheelbase, car.lf, car.lr, car.C_Sf, car.C_Sr, car.g,
+                             car.tyre_shape)  # fmt: skip
     linear = car.mu * car.C_Sf * (car.m * f_f / car.wheelbase) * slip
-    assert fy_f == pytest.approx(linear, rel=0.01)
+    assert fy_f == pytest.approx(linear, rel=0.01) and a == 0.0
+
+
+def test_cornering_leaves_less_grip_for_the_acceleration():
+    car = VehicleParams(tyre="saturating", mu=0.7)
+    args = (car.g * car.lr, car.g * car.lf, car.h, car.mu, car.m, car.wheelbase, car.lf,
+            car.lr, car.C_Sf, car.C_Sr, car.g, car.tyre_shape)  # fmt: skip
+    _, _, straight = axle_forces(0.0, 5.0, 0.0, 0.0, 9.0, *args)
+    assert straight == pytest.approx(0.7 * 9.81)
+    fy_f, _, cornering = axle_forces(0.25, 5.0, 0.0, 0.0, 9.0, *args)  # front slip 0.25 rad
+    use = fy_f / (car.mu * car.m * (car.g * car.lr - cornering * car.h) / car.wheelbase)
+    assert 0.8 < use < 1.0  # the front axle near its peak ...
+    assert 0.0 < cornering < 0.6 * straight  # ... leaves little grip to accelerate
+    assert cornering == pytest.approx(0.7 * 9.81 * (1 - use**2) ** 0.5, rel=0.05)
 
 
 def test_the_force_peaks_at_the_grip_and_braking_is_limited_by_it():
@@ -79,3 +93,24 @@ def test_the_force_peaks_at_the_grip_and_braking_is_limited_by_it():
     assert accel_constraint(3.0, 9.0, p) == pytest.approx(0.5 * 9.81)
     linear = params_array(VehicleParams())
     assert accel_constraint(3.0, -9.0, linear) == -9.0  # the paper's: only a_max
+
+
+@pytest.mark.parametrize("speed", [5.0, 6.0, 7.0])
+def test_a_gentle_step_steer_settles_as_with_the_linear_tyres(speed):
+    """Open loop at constant speed, steering held at 0.02 rad (a_y ~ 1 m/s^2): both tyre
+    models settle to the same yaw rate, without divergence (the bang-bang steering dithers
+    between 0 and one 0.032 rad increment, so the yaw rate is compared as window means)."""
+    rates = {}
+    for tyre in ("linear", "saturating"):
+        car = Vehicle(VehicleParams(mu=0.7, tyre=tyre), DT)
+        state = np.zeros(7)
+        state[S_V] = speed
+        car.set_state(state)
+        history = []
+        for _ in range(300):
+            car.step(0.02, speed)
+            history.append(car.state[S_YAW_RATE])
+        before, late = np.mean(history[-200:-100]), np.mean(history[-100:])
+        assert late == pytest.approx(before, rel=0.02)  # settled, not diverging
+        rates[tyre] = late
+    assert rates["saturating"] == pytest.approx(rates["linear"], rel=0.05)

@@ -35,20 +35,43 @@ class Knob:
     Attributes:
         key: the dotted parameter (``planner.mu``).
         values: the default settings, as ``--set`` right-hand sides, mildest first.
+        fixed: overrides every run of the planner's frontier carries (``--set`` form,
+            before the user's own): what the planner needs on tyres that saturate, where
+            its defaults are tuned for the paper's linear tyres.
     """
 
     key: str
     values: tuple[str, ...]
+    fixed: tuple[str, ...] = ()
+
+
+TWO_STAGE_ON_GRIP = ("planner.steer_cap_share=0.75", "planner.ax_max=5.0")
+"""The two-stage planners on saturating tyres. ``steer_cap_share``: arcs pure pursuit
+steers tighter than the path (joining it, correcting an error) are driven at 0.75 of the
+assumed lateral grip, measured on the kinematic arc (the car understeers, so it really
+drives them gentler). ``ax_max`` 5.0 (at mu = 1, of 8.5): braking at the grip moves load
+off the rear axle (h / L = 0.22), whose share of the cornering force then saturates first
+and the car spins when it turns in while braking; planned braking and acceleration at
+5.0 mu m/s^2 keep the rear axle's grip for the corner."""
+
+TWO_STAGE_VALUES = ("0.6", "0.65", "0.7", "0.725", "0.75", "0.775", "0.8", "0.85")
+"""The two-stage planners' assumed frictions tried by default: their lateral limit is
+mu * 8.5 m/s^2, so 0.8 plans for the grip of a road at 0.7 (0.7 g = 6.87 m/s^2)."""
+
+FTG_ON_GRIP = ("planner.fast_speed=3.5",)
+"""FTG on saturating tyres: a reactive planner sees a corner late and may steer to full
+lock at its top speed: the kinematic arc needs 3.3 g at 5 m/s and 1.6 g at 3.5 m/s; the
+slower car slides less far in the few hundredths of a second before the gap is ahead."""
 
 
 KNOBS: dict[str, Knob] = {
-    "local-two-stage": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
-    "global-two-stage": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
+    "local-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP),
+    "global-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP),
     "local-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
     "global-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
-    "ftg": Knob("planner.lateral_accel", ("5.0", "6.5", "8.0", "9.5", "11.53", "13.0")),
-    "td3": Knob("planner.speed_scale", ("0.7", "0.8", "0.9", "1.0")),
-    "sac": Knob("planner.speed_scale", ("0.7", "0.8", "0.9", "1.0")),
+    "ftg": Knob("planner.lateral_accel", ("3.0", "3.5", "4.0", "4.5", "5.0", "6.0"), FTG_ON_GRIP),
+    "td3": Knob("planner.speed_factor", ("0.6", "0.7", "0.8", "0.9", "1.0")),
+    "sac": Knob("planner.speed_factor", ("0.6", "0.7", "0.8", "0.9", "1.0")),
 }
 """Each planner's aggressiveness knob."""
 
@@ -63,10 +86,13 @@ def frontier_requests(
     base_seed: int = 12345,
     overrides: Sequence[str] = (),
 ) -> tuple[str, list[RunRequest]]:
-    """The runs of one planner's frontier at one road friction: (knob key, requests)."""
+    """The runs of one planner's frontier at one road friction: (knob key, requests).
+
+    Every run carries the saturating tyres, the road friction, the knob's ``fixed``
+    overrides and then ``overrides`` (the user's, so they win)."""
     knob = KNOBS[planner]
     grid = [(knob.key, list(values or knob.values))]
-    road = (*SATURATING, f"vehicle.mu={road_mu!r}", *overrides)
+    road = (*SATURATING, f"vehicle.mu={road_mu!r}", *knob.fixed, *overrides)
     return knob.key, sweep_requests(planner, maps, grid, sweep_seeds(base_seed, seeds), laps, road)
 
 

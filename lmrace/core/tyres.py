@@ -1,5 +1,6 @@
-"""Tyres of the single-track model that saturate: Pacejka's Magic Formula under a friction
-ellipse (``VehicleParams.tyre: saturating``; the linear tyres are :mod:`lmrace.core.vehicle`'s).
+"""Tyres of the single-track model that saturate: Pacejka's Magic Formula, the lateral
+force first and the acceleration limited to the grip it leaves (a friction ellipse;
+``VehicleParams.tyre: saturating``; the linear tyres are :mod:`lmrace.core.vehicle`'s).
 
 Both functions are compiled (numba) and called from the vehicle model's derivative.
 """
@@ -9,11 +10,6 @@ from __future__ import annotations
 import math
 
 from numba import njit
-
-ELLIPSE_FLOOR = 1e-3
-"""Smallest lateral share of the friction ellipse a saturating axle keeps (-): a wheel
-braking or driving at the friction limit still steers a little, and the Magic Formula's
-B = C_S / (C share) stays finite."""
 
 
 @njit(cache=True)
@@ -32,33 +28,45 @@ def magic_formula(slip: float, stiffness: float, peak: float, shape: float) -> f
 
 
 @njit(cache=True)
-def axle_forces(
-    delta: float, v: float, r: float, beta: float, a: float, f_f: float, f_r: float,
-    mu: float, m: float, wheelbase: float, lf: float, lr: float, c_sf: float, c_sr: float,
-    g: float, shape: float,
+def _lateral(
+    delta: float, v: float, r: float, beta: float, fz_f: float, fz_r: float, mu: float,
+    lf: float, lr: float, c_sf: float, c_sr: float, shape: float,
 ) -> tuple[float, float]:
-    """Lateral forces (N) of the front and rear axle of the saturating single-track model.
-
-    Slip angles as the linear model (small angles): alpha_f = delta - beta - l_f r / v,
-    alpha_r = -beta + l_r r / v. Axle loads F_z = m f / l with f = g l_r - a h (front,
-    ``f_f``) and g l_f + a h (rear, ``f_r``). Stiffness K = mu C_S F_z, the linear model's.
-    Friction ellipse: the longitudinal acceleration a uses the share |a| / (mu g) of every
-    axle's grip, which leaves D = mu F_z sqrt(1 - (a / (mu g))^2) (at least
-    :data:`ELLIPSE_FLOOR` of it) for the lateral force.
-
-    Args:
-        delta, v, r, beta: steering (rad), speed (m/s), yaw rate (rad/s), slip angle (rad).
-        a: longitudinal acceleration (m/s^2).
-        f_f, f_r: the load terms g l_r - a h and g l_f + a h (m^2/s^2).
-        mu, m, wheelbase, lf, lr, c_sf, c_sr, g: the vehicle (``VehicleParams``).
-        shape: the Magic Formula's C.
-    """
-    use = min(abs(a) / (mu * g), 1.0)
-    share = max(math.sqrt(1.0 - use * use), ELLIPSE_FLOOR)
-    fz_f = m * f_f / wheelbase
-    fz_r = m * f_r / wheelbase
+    """(F_yf, F_yr) of the Magic Formula at the axle loads ``fz_f``, ``fz_r`` (N)."""
     alpha_f = delta - beta - lf * r / v
     alpha_r = -beta + lr * r / v
-    fy_f = magic_formula(alpha_f, mu * c_sf * fz_f, mu * fz_f * share, shape)
-    fy_r = magic_formula(alpha_r, mu * c_sr * fz_r, mu * fz_r * share, shape)
+    fy_f = magic_formula(alpha_f, mu * c_sf * fz_f, mu * fz_f, shape)
+    fy_r = magic_formula(alpha_r, mu * c_sr * fz_r, mu * fz_r, shape)
     return fy_f, fy_r
+
+
+@njit(cache=True)
+def axle_forces(
+    delta: float, v: float, r: float, beta: float, a: float, static_f: float,
+    static_r: float, h: float, mu: float, m: float, wheelbase: float, lf: float, lr: float,
+    c_sf: float, c_sr: float, g: float, shape: float,
+) -> tuple[float, float, float]:
+    """Lateral axle forces (N) and the acceleration the grip allows (m/s^2).
+
+    Slip angles as the linear model (small angles): alpha_f = delta - beta - l_f r / v,
+    alpha_r = -beta + l_r r / v. Axle loads with load transfer, F_z = m (static -+ a h) / l
+    (``static_f`` = g l_r, ``static_r`` = g l_f). Stiffness K = mu C_S F_z, the linear
+    model's; peak D = mu F_z.
+
+    Friction ellipse, lateral first: at the loads of the requested acceleration ``a`` the
+    axles use the shares u = |F_y| / (mu F_z) of their grip; the acceleration is then
+    limited to what the more loaded axle leaves, |a| <= mu g sqrt(1 - u^2), as a car whose
+    wheels never spin or lock (traction and brake control), and the forces are evaluated
+    again at the loads of that acceleration.
+
+    Returns:
+        (F_yf, F_yr, a): the forces at the final loads and the allowed acceleration.
+    """
+    for _ in range(2):  # the requested acceleration, then the one the grip allows
+        fz_f = m * (static_f - a * h) / wheelbase
+        fz_r = m * (static_r + a * h) / wheelbase
+        fy_f, fy_r = _lateral(delta, v, r, beta, fz_f, fz_r, mu, lf, lr, c_sf, c_sr, shape)
+        use = max(abs(fy_f) / (mu * fz_f), abs(fy_r) / (mu * fz_r))
+        room = mu * g * math.sqrt(max(1.0 - use * use, 0.0))
+        a = min(max(a, -room), room)
+    return fy_f, fy_r, a

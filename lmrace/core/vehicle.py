@@ -332,11 +332,12 @@ def _model(x, sv: float, a: float, p: np.ndarray):
     f_r = g * lf + a * h
     if p[P_TYRE] == _SATURATING:
         # The same single-track model in force form: I_z r' = l_f F_yf - l_r F_yr and
-        # m v (beta' + r) = F_yf + F_yr, with the saturating axle forces.
-        fy_f, fy_r = axle_forces(
-            delta, v, r, beta, a, f_f, f_r, mu, m, lwb, lf, lr, c_sf, c_sr, g,
-            p[P_TYRE_SHAPE],
-        )  # fmt: skip
+        # m v (beta' + r) = F_yf + F_yr, with the saturating axle forces; the acceleration
+        # gets the grip the lateral forces leave (lmrace.core.tyres, friction ellipse).
+        shape = p[P_TYRE_SHAPE]
+        fy_f, fy_r, a = axle_forces(
+            delta, v, r, beta, a, g * lr, g * lf, h, mu, m, lwb, lf, lr, c_sf, c_sr, g, shape
+        )
         return (
             v * math.cos(yaw + beta),
             v * math.sin(yaw + beta),

@@ -61,8 +61,11 @@ beams of a 2D LiDAR:
    for a 0.0015 rad offset: his zero bearing, kept beam 405, is really at +0.0022 rad.
 8. **Speed.** From the steering. Default (``lateral_accel`` > 0): the speed at which the
    commanded arc (curvature tan|δ|/L) has the lateral acceleration a, v = sqrt(a L/tan|δ|),
-   clipped to [``corner_speed``, ``fast_speed``]; a = 11.53 m/s² is the author's corner
-   speed (3 m/s) at full lock (0.4 rad), so this is his rule made continuous. With
+   clipped to [v_floor, ``fast_speed``]; a = 11.53 m/s² is the author's corner
+   speed (3 m/s) at full lock (0.4 rad), so this is his rule made continuous. The floor
+   scales with the knob, v_floor = ``corner_speed`` · sqrt(min(a / 11.53, 1)): the same
+   arc at the lower lateral acceleration, so a gentler setting is gentler in the tightest
+   turns too (a fixed 3 m/s floor is 11.5 m/s² at full lock, beyond a real road's grip). With
    ``lateral_accel: 0``, the author's steps: ``corner_speed`` (3 m/s) when
    |δ| > ``corner_steer_angle`` (0.174 rad), ``fast_speed`` when |δ| <= ``fast_steer_angle``,
    ``straight_speed`` (5 m/s) otherwise (the author's fast and straight speeds are both
@@ -90,6 +93,10 @@ from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanO
 from lmrace.core.timing import NULL_TIMERS, Timers
 
 GapRule = Literal["area", "widest", "deepest", "leftmost"]
+
+AUTHOR_CORNER_ACCEL = 11.53
+"""Lateral acceleration of the author's corner speed at full lock, 3**2 tan(0.4) / 0.33
+(m/s^2): the ``lateral_accel`` at which the ``corner_speed`` floor is the author's."""
 
 
 @dataclass(frozen=True)
@@ -136,10 +143,11 @@ class FTGConfig(PlannerConfig):
     """Speed when |steer| <= ``fast_steer_angle`` (m/s)."""
     no_gap_speed: float = 1.0
     """Speed when no gap exists (m/s); the steering then aims at the most open direction."""
-    lateral_accel: float = 11.53
+    lateral_accel: float = AUTHOR_CORNER_ACCEL
     """If > 0, replaces the three-step speed rule by a continuous one: the speed at which
     the commanded steering arc has this lateral acceleration, v = sqrt(a L / tan|δ|),
-    clipped to [corner_speed, fast_speed] (m/s^2; 0 = the author's step rule). The default
+    clipped to [corner_speed * sqrt(min(a / 11.53, 1)), fast_speed] (m/s^2; 0 = the
+    author's step rule): below the default the floor scales with it. The default
     is the lateral acceleration of the author's own corner speed at full steering lock
     (3 m/s at |δ| = 0.4 rad: 9 tan(0.4) / 0.33 = 11.53 m/s^2), so the car still takes the
     tightest turns at 3 m/s but no longer drops from 5 to 3 m/s at |δ| = 0.174 rad."""
@@ -361,7 +369,7 @@ class FollowTheGap:
         a = abs(steer)
         if cfg.lateral_accel > 0.0:
             v = steer_speed_cap(a, cfg.lateral_accel, cfg.wheelbase)
-            v = min(max(v, cfg.corner_speed), cfg.fast_speed)
+            v = min(max(v, corner_floor(cfg.corner_speed, cfg.lateral_accel)), cfg.fast_speed)
         elif a > cfg.corner_steer_angle:
             v = cfg.corner_speed
         elif a > cfg.fast_steer_angle:
@@ -369,6 +377,15 @@ class FollowTheGap:
         else:
             v = cfg.fast_speed
         return float(v)
+
+
+def corner_floor(corner_speed: float, lateral_accel: float) -> float:
+    """Lowest speed of the continuous speed rule (m/s): ``corner_speed`` (m/s) at or above
+    :data:`AUTHOR_CORNER_ACCEL`, else scaled by sqrt(lateral_accel / AUTHOR_CORNER_ACCEL)
+    (m/s^2), the speed of the same arc at the lower lateral acceleration."""
+    if lateral_accel >= AUTHOR_CORNER_ACCEL:
+        return corner_speed
+    return corner_speed * math.sqrt(lateral_accel / AUTHOR_CORNER_ACCEL)
 
 
 def _factory(ctx: PlannerContext) -> FollowTheGap:

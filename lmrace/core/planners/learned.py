@@ -9,7 +9,10 @@ command, with no map and no pose (``needs_map = False``). Every step:
    the speed appended (:mod:`lmrace.core.rl.spaces`);
 3. **policy**: the deterministic action of the saved network (TD3's actor, SAC's
    tanh(mean)), in [-1, 1]^2, mapped to a steering angle and a speed, and held for
-   ``repeat`` planner periods if it was trained so (the scans in between are not used).
+   ``repeat`` planner periods if it was trained so (the scans in between are not used);
+4. **speed factor**: the policy's speed command times ``speed_factor`` (1 by default: the
+   policy as trained), the aggressiveness knob of ``lmrace frontier``. The launch command
+   is not scaled.
 
 The observation and action settings come from the policy file itself, so the planner
 races a policy exactly as it was trained; ``planner.model`` names the file. Loading needs
@@ -37,6 +40,16 @@ class LearnedConfig(PlannerConfig):
 
     model: str | None = None
     """The policy file (``policy.zip`` of ``lmrace train``); required."""
+    speed_factor: float = 1.0
+    """Multiplies the policy's speed command (-, in (0.1, 1]; 1: the policy as trained):
+    a gentler setting of the same policy, e.g. on a road with less grip."""
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"speed_factor": (0.1, 1.0)}
+    """Sensible ranges (checked by the configuration loader)."""
+
+    def __post_init__(self) -> None:
+        if not 0.1 < self.speed_factor <= 1.0:
+            raise ValueError(f"speed_factor must be in (0.1, 1], got {self.speed_factor!r}")
 
 
 class ModelRequiredError(LmraceError):
@@ -50,13 +63,21 @@ class LearnedPlanner:
         policy: the loaded policy (its observation and action settings included).
         num_beams: beams of the scans it will receive.
         timers: its "planning" section is the observation plus the network.
+        speed_factor: multiplies the policy's speed command (-).
     """
 
     needs_map: ClassVar[bool] = False
 
-    def __init__(self, policy: LoadedPolicy, num_beams: int, timers: Timers = NULL_TIMERS):
+    def __init__(
+        self,
+        policy: LoadedPolicy,
+        num_beams: int,
+        timers: Timers = NULL_TIMERS,
+        speed_factor: float = 1.0,
+    ):
         self.policy = policy
         self.timers = timers
+        self.speed_factor = speed_factor
         self._observe = ObservationBuilder(policy.observation, num_beams)
         self._launch = policy.action.launch
         self.reset()
@@ -76,7 +97,9 @@ class LearnedPlanner:
                 self._age += 1
                 return self._held
             x = self._observe(obs.scan, obs.speed)
-            self._held, self._age = to_command(self.policy.act(x), cfg), 1
+            command = to_command(self.policy.act(x), cfg)
+            command = Action(command.steer, command.speed * self.speed_factor)
+            self._held, self._age = command, 1
             return self._held
 
     def stats(self) -> dict[str, int]:
@@ -93,7 +116,7 @@ def _factory(ctx: PlannerContext) -> LearnedPlanner:
             f"--set planner.model=PATH (lmrace train --algo {ctx.name} writes one)"
         )
     policy = load_policy(cfg.model, algo=ctx.name)
-    return LearnedPlanner(policy, ctx.config.lidar.num_beams, ctx.timers)
+    return LearnedPlanner(policy, ctx.config.lidar.num_beams, ctx.timers, cfg.speed_factor)
 
 
 TD3_SPEC = PlannerSpec(

@@ -1,0 +1,21 @@
+"""Global two-stage settings: the steering speed cap that follows the assumed friction."""
+
+from __future__ import annotations
+
+import pytest
+
+from lmrace.core.planners.global_two_stage import GlobalTwoStageConfig
+
+
+def test_the_steering_cap_share_follows_the_assumed_friction():
+    assert GlobalTwoStageConfig().pursuit_params().cap_accel is None  # the author's: off
+    fixed = GlobalTwoStageConfig(steer_cap_accel=11.772)
+    assert fixed.pursuit_params().cap_accel == 11.772
+    for mu in (0.5, 0.8):
+        cfg = GlobalTwoStageConfig(mu=mu, steer_cap_accel=11.772, steer_cap_share=0.75)
+        assert cfg.pursuit_params().cap_accel == pytest.approx(0.75 * mu * cfg.ay_max)
+
+
+def test_a_non_positive_cap_share_is_refused():
+    with pytest.raises(ValueError, match="steer_cap_share"):
+        GlobalTwoStageConfig(steer_cap_share=0.0)
