@@ -17,6 +17,10 @@ def main() -> None:
         from lmrace.cli import main as cli_main
     except KeyboardInterrupt:
         _exit_interrupted()
+    except ImportError:  # a signal inside a compiled module's initialisation surfaces so
+        if interrupts.stop_requested():
+            _exit_interrupted()
+        raise
     cli_main()
 
 

@@ -105,6 +105,13 @@ def main() -> None:
     except KeyboardInterrupt:  # outside a command (while importing, parsing, ...)
         err_console.print("[bold yellow]interrupted[/]", highlight=False)
         code = INTERRUPTED_EXIT
+    except Exception:
+        # A KeyboardInterrupt inside the initialisation of a compiled module surfaces as
+        # that module's ImportError ("initialization failed"): the signal, not a failure.
+        if not interrupts.stop_requested():
+            raise
+        err_console.print("[bold yellow]interrupted[/]", highlight=False)
+        code = INTERRUPTED_EXIT
     else:
         code = 0
     if interrupts.stop_requested():
