@@ -5,13 +5,20 @@ Run: ``LMRACE_MAPS=<tracks> .venv/bin/python -m benchmarks.bench_rl [--model P] 
 
 * **policy step**: ``plan()`` of the ``td3`` planner (observation + network + action
   mapping) on scans taken along gbr's centre line at 5 m/s, timed with ``perf_counter_ns``
-  around each call, as the simulator sees it; also the network alone
+  around each decision: the call that asks the network and the ``repeat - 1`` calls that
+  hold its command (``env.action.repeat``), as the simulator sees them; also the network alone
   (:meth:`LoadedPolicy.act`) and SB3's public ``model.predict`` for comparison. Without
   ``--model`` an untrained TD3 policy is used (same network, same cost).
 * **env step**: ``RaceEnv.step`` on gbr with the TAL expert (simulator + expert + reward +
   observation) under random actions, episodes restarted as they end.
 * **training**: wall time per environment step of ``train`` (TD3, TAL, gbr), incl. the SB3
   updates; x 60,000 gives the ``lmrace train`` estimate.
+
+* **laps** (``--laps N``, with ``--model``): the policy races N laps on each of the paper's
+  tracks as ``lmrace race -p ALGO -m M -n N --set planner.model=P`` does (default seed),
+  beside the paper's TD3 time, with the 99th-percentile lateral acceleration and the mean
+  steering change per planner period, the same for the TAL expert (``global-two-stage``):
+  how hard and how smoothly the agent drives compared with the expert it learned from.
 
 The load average is printed: the machine is shared, so compare medians of repeated runs.
 """
@@ -89,19 +96,21 @@ def bench_policy(model: Path, calls: int) -> None:
     policy = load_policy(model)
     planner = LearnedPlanner(policy, config.lidar.num_beams)
     planner.reset()
-    plan_ns = _timed(planner.plan, observations, calls)
+    repeat = policy.action.repeat  # one decision, then repeat - 1 held periods
+    cycles = [observations[i : i + repeat] for i in range(0, len(observations) - repeat, repeat)]
+    plan_ns = _timed(lambda cycle: [planner.plan(o) for o in cycle], cycles, calls)
     x = [planner._observe(o.scan, o.speed) for o in observations]
     act_ns = _timed(policy.act, x, calls)
     sb3 = policy._policy
     predict_ns = _timed(lambda o: sb3.predict(o, deterministic=True), x, calls // 4)
     print(f"policy step on {MAP} ({calls} calls, {policy.algo}, torch threads 1)")
-    print(f"  planner plan()        {_stats(plan_ns)}")
+    print(f"  planner plan() x {repeat}    {_stats(plan_ns)}  (one decision + held periods)")
     print(f"  network act()         {_stats(act_ns)}")
     print(f"  SB3 model.predict     {_stats(predict_ns)}")
     median_ms = float(np.median(plan_ns)) / 1e6
     verdict = "OK" if median_ms < TARGET_MS else "SLOWER THAN TARGET"
     print(
-        f"  plan() median {median_ms:.3f} ms; target < {TARGET_MS} ms, paper ~{PAPER_POLICY_MS}"
+        f"  decision median {median_ms:.3f} ms; target < {TARGET_MS} ms, paper ~{PAPER_POLICY_MS}"
         f" ms (notebook {COMPUTE_MS['td3'][1]} ms): {verdict}"
     )
 
@@ -137,13 +146,47 @@ def bench_training(steps: int) -> None:
     )
 
 
+def _race_row(spec_name: str, map_name: str, laps: int, overrides: list[str]) -> str:
+    """Completed laps, mean lap time, median lat-acc p99 and steering change of one race."""
+    from lmrace.core.experiment import resolve_config, run_race
+    from lmrace.core.planners.registry import planner_spec
+    from lmrace.core.results import lap_metrics
+
+    spec = planner_spec(spec_name)
+    config = resolve_config(spec, None, overrides)
+    race = run_race(load_track(map_name), spec, config, laps=laps)
+    metrics = [lap_metrics(lap.trace, race.period) for lap in race.laps]
+    done = [lap.lap_time for lap in race.laps if lap.status == "complete"]
+    time = f"{np.mean(done):6.2f} s" if done else "     - "
+    a_y = np.median([m["lat_acc_p99_mps2"] for m in metrics])
+    steer = np.median([m["steer_change_mean_rad"] for m in metrics])
+    return f"{len(done)}/{laps}  {time}  a_y p99 {a_y:5.1f} m/s^2  |d steer| {steer:.3f} rad"
+
+
+def bench_laps(model: Path, laps: int) -> None:
+    from lmrace.core.report.paper import PAPER_MAPS, paper_lap_time
+
+    policy = load_policy(model)
+    print(f"{policy.algo} {model} ({laps} laps per track, decisions every "
+          f"{policy.action.repeat} planner periods)")  # fmt: skip
+    for name in PAPER_MAPS:
+        paper = paper_lap_time("td3", None, name)
+        agent = _race_row(policy.algo, name, laps, [f"planner.model={model}"])
+        expert = _race_row("global-two-stage", name, laps, [])
+        print(f"  {name}  agent  {agent}  (paper TD3 {paper:.2f} s)")
+        print(f"  {name}  expert {expert}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, help="policy.zip to time (default: untrained TD3)")
     ap.add_argument("--calls", type=int, default=5000, help="timed plan() calls")
     ap.add_argument("--env-steps", type=int, default=3000)
     ap.add_argument("--train-steps", type=int, default=0, help="0: skip the training bench")
+    ap.add_argument("--laps", type=int, default=0, help="race --model N laps per paper track")
     args = ap.parse_args()
+    if args.laps and not args.model:
+        ap.error("--laps races a trained policy: give it with --model")
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"({os.cpu_count()} cores)")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
@@ -152,6 +195,8 @@ def main() -> None:
     bench_env(args.env_steps)
     if args.train_steps:
         bench_training(args.train_steps)
+    if args.laps:
+        bench_laps(args.model, args.laps)
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -15,7 +15,7 @@ from lmrace.core.config import RunConfig, SimConfig
 from lmrace.core.experiment import resolve_config, run_race
 from lmrace.core.maps import BUNDLED_MAPS_DIR, find_track, load_circuit
 from lmrace.core.planners.base import Action, MapObservation, ScanObservation
-from lmrace.core.planners.learned import LearnedPlanner
+from lmrace.core.planners.learned import LearnedConfig, LearnedPlanner
 from lmrace.core.planners.registry import planner_spec
 from lmrace.core.rl.env import ENV_ID, RaceEnv, RaceEnvConfig
 from lmrace.core.rl.policy import PolicyFileError, load_policy
@@ -42,7 +42,7 @@ def circuit():
 def env_config(tmp_path_factory):
     cache = tmp_path_factory.mktemp("racelines")
     reward = RewardConfig(expert_set=("offset_gain=1.5", f"cache_dir={cache}"))
-    return RaceEnvConfig(reward=reward)
+    return RaceEnvConfig(action=ActionConfig(repeat=1), reward=reward)  # the paper's 25 Hz
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +201,8 @@ def test_the_time_limit_truncates(circuit, env_config):
 
 
 def test_progress_reward_pays_100_per_lap(circuit):
-    env = RaceEnv(circuit, RaceEnvConfig(reward=RewardConfig(kind="progress")))
+    progress = RaceEnvConfig(action=ActionConfig(repeat=1), reward=RewardConfig(kind="progress"))
+    env = RaceEnv(circuit, progress)
     _, info = env.reset(seed=0, options={"start_s": 0.0})
     launched = info["covered"]  # the launch before the first observation is not rewarded
     steps = [env.step(np.array([0.0, -0.7], dtype=np.float32)) for _ in range(40)]
@@ -229,6 +230,36 @@ def test_a_held_command_spans_repeat_periods(circuit, env_config):
     scan = np.full(1080, 5.0)
     steers = [planner.plan(ScanObservation(scan=scan, speed=v)).steer for v in (0, 2, 2, 2, 2)]
     assert steers == [0.0, *([pytest.approx(0.04)] * 2), *([pytest.approx(0.08)] * 2)]
+
+
+def test_by_default_the_agent_decides_every_third_period(circuit, env_config):
+    default = RaceEnv(circuit, dataclasses.replace(env_config, action=ActionConfig()))
+    _, info = default.reset(seed=0, options={"start_s": 5.0})
+    *_, after = default.step(np.zeros(2, dtype=np.float32))
+    assert after["t"] == pytest.approx(info["t"] + 3 * 0.04)
+    settings = load_settings("td3", 10, 0)
+    assert settings.env.action.repeat == 3
+    assert (settings.select.every, settings.select.laps) == (2500, 10)
+    paper = load_settings("td3", 10, 0, overrides=["env.action.repeat=1", "select.every=0"])
+    assert paper.env.action.repeat == 1 and paper.select.every == 0  # the paper's, one switch
+
+
+def test_the_speed_factor_scales_the_policy_speed_command():
+    class Constant:  # a policy stand-in: always the same action
+        observation, action = ObservationConfig(), ActionConfig()
+
+        def act(self, obs):
+            return np.array([0.1, 0.5])
+
+    scan = np.full(1080, 5.0)
+    full = LearnedPlanner(Constant(), 1080)
+    half = LearnedPlanner(Constant(), 1080, speed_factor=0.5)
+    a, b = (p.plan(ScanObservation(scan=scan, speed=3.0)) for p in (full, half))
+    assert a.speed > 0.0 and b.speed == pytest.approx(0.5 * a.speed) and b.steer == a.steer
+    launch = half.plan(ScanObservation(scan=scan, speed=0.0))
+    assert launch.speed == ActionConfig().launch_speed  # the launch rule is not scaled
+    with pytest.raises(ValueError, match="speed_factor"):
+        LearnedConfig(speed_factor=0.0)
 
 
 # ------------------------------------------------------------------ training and racing

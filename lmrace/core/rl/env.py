@@ -2,9 +2,10 @@
 
 ## Description
 
-The car of :class:`lmrace.core.simulator.Simulator` (single-track dynamics at 100 Hz, the
-policy at 25 Hz, a 1080-beam LiDAR with 0.01 m noise) starts at rest on the centre line and
-must finish one lap without touching a wall. The agent sees only what a mapless car
+The car of :class:`lmrace.core.simulator.Simulator` (single-track dynamics at 100 Hz,
+planner periods of 0.04 s, the policy deciding every third one, a 1080-beam LiDAR with
+0.01 m noise) starts at rest on the centre line and must finish one lap without touching
+a wall. The agent sees only what a mapless car
 measures: the last scans, down-sampled, and its speed (the end-to-end baseline of Evans et
 al., "High-performance Racing on Unmapped Tracks using Local Maps"). The reward, by
 default, is trajectory-aided learning: agreement with an expert that knows the map and the
@@ -50,8 +51,9 @@ episode, within the step that led there.
 
 ## Decisions
 
-One ``step`` holds the command for ``action.repeat`` planner periods (default 1: a
-decision every 0.04 s, the paper's); the observation is taken after the last one, and the
+One ``step`` holds the command for ``action.repeat`` planner periods (default 3: a
+decision every 0.12 s; the paper's 1, every 0.04 s, is ``action.repeat=1``, see
+:mod:`lmrace.core.rl.spaces`); the observation is taken after the last one, and the
 reward is the mean shaping reward of the held periods plus the finishing or crashing
 reward. The racing planners hold their command for as many periods.
 

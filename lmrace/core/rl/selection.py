@@ -2,12 +2,12 @@
 
 An off-policy agent's last policy is a random draw from a noisy sequence: the author raced
 the actor of the last completed training episode. ``lmrace train`` instead races, every
-``every`` environment steps (and at the end), ``laps`` deterministic laps on the training
-track from fixed starts spread evenly along it, and keeps the best policy: the most laps
-finished, then the shortest mean lap time, then the most distance covered. The test tracks
-are never seen. The evaluation uses its own environment and seeds, so it changes nothing
-in the training itself: with ``every = 0`` (the paper's choice) the same run keeps its
-final policy.
+``every`` environment steps (default 2,500) and at the end, ``laps`` (10) deterministic
+laps on the training track from fixed starts spread evenly along it, and keeps the best
+policy: the most laps finished, then the shortest mean lap time, then the most distance
+covered. The test tracks are never seen. The evaluation uses its own environment and
+seeds, so it changes nothing in the training itself: with ``every = 0`` (the paper's
+choice) the same run keeps its final policy.
 """
 
 from __future__ import annotations
@@ -23,10 +23,13 @@ import numpy as np
 class SelectionConfig:
     """When and how the kept policy is chosen (module docstring)."""
 
-    every: int = 5000
+    every: int = 2500
     """Environment steps between evaluations; 0 keeps the final policy (the paper's)."""
-    laps: int = 5
-    """Deterministic evaluation laps per evaluation (-)."""
+    laps: int = 10
+    """Deterministic evaluation laps per evaluation (-). A policy that is still learning
+    finishes a lap or crashes on a detail (the scan noise, the start), so each evaluation
+    estimates a probability; ten laps halve the variance of five, and the best of many
+    five-lap scores is mostly luck."""
     seed: int = 0
     """Seed of the evaluation laps' scan noise (lap k uses seed + k)."""
 

@@ -20,8 +20,16 @@ in [0, 1]:
 
 With the paper's 0.4 rad and [1, 8] m/s this is v = 3.5 (a_1 + 1) + 1.
 
-**Decisions**: a command is held for ``repeat`` planner periods (the paper: 1), the
-stacked scans are then ``repeat`` periods apart.
+**Decisions**: a command is held for ``repeat`` planner periods, the stacked scans are
+then ``repeat`` periods apart. lmrace's default is 3 (a decision every 0.12 s, 8.3 Hz);
+the paper's is 1 (every 0.04 s, 25 Hz: ``env.action.repeat=1``). The paper author's later
+training code acts at 10 Hz as well (planners spec §4.6). At 25 Hz (and, for some
+training seeds, at 12.5 Hz) the trained TD3 actor turns the wheel one way then the other
+from one decision to the next (its steering command changes many times as much per
+planner period as the expert's), which drives the lateral acceleration far beyond the
+expert's and crashes the car, above all on tracks it was not trained on; held three
+periods, its commands are smoother and its laps finish (``benchmarks/bench_rl.py --laps``
+races a policy beside the expert and prints both).
 
 **Launch** (§4.2): while the measured speed is below ``launch_below`` (1 m/s), the car is
 driven straight at ``launch_speed`` (2 m/s) without asking the policy; a car at rest gives
@@ -98,9 +106,9 @@ class ActionConfig:
     """Below this measured speed the launch command replaces the policy (m/s)."""
     launch_speed: float = 2.0
     """Speed of the launch command, steering straight (m/s)."""
-    repeat: int = 1
-    """Planner periods a command is held: 1 decides every period (the paper's 25 Hz), 2
-    every other one (12.5 Hz) (-)."""
+    repeat: int = 3
+    """Planner periods a command is held (-): 3 decides every third period (8.3 Hz,
+    lmrace's default, module docstring), 1 every period (the paper's 25 Hz)."""
 
     def __post_init__(self) -> None:
         if not (self.max_steer > 0 and 0 <= self.min_speed < self.max_speed):

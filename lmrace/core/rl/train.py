@@ -29,9 +29,17 @@ Deviations Stable-Baselines3 forces, or that lmrace chooses:
   deterministic tanh(mean) (the author raced the stochastic policy);
 * a time-limit truncation bootstraps (SB3's ``handle_timeout_termination``); crashes and
   finished laps do not, as the author's done flag;
-* the saved policy is the best of deterministic evaluation laps on the training track every
-  5,000 steps (:mod:`lmrace.core.rl.selection`; ``select.every=0`` keeps the final one); the
-  author saved the actor at every episode end, so the last episode's actor was raced;
+* the agent decides every third planner period (``env.action.repeat = 3``, 8.3 Hz; the
+  paper's 25 Hz is ``env.action.repeat=1``, :mod:`lmrace.core.rl.spaces` says why); the
+  60,000 steps are then 7,200 s of driving instead of 2,400. gamma stays 0.99 per
+  decision, a 12 s horizon instead of the paper's 4 s: the agent drives a little slower
+  than its expert but finishes its laps; 0.99 per planner period (``algo.gamma=0.970299``
+  per decision, the paper's horizon) drives faster and crashes more often on tracks it
+  was not trained on;
+* the saved policy is the best of 10 deterministic evaluation laps on the training track
+  every 2,500 steps (:mod:`lmrace.core.rl.selection`; ``select.every=0`` keeps the final
+  one); the author saved the actor at every episode end, so the last episode's actor was
+  raced;
 * one torch thread (:data:`TORCH_THREADS`): faster for these small networks on two cores,
   and the same seed then gives the same policy on the same machine.
 """
@@ -90,7 +98,7 @@ class OffPolicyArgs:
     batch_size: int = 100
     """Transitions per gradient step."""
     gamma: float = 0.99
-    """Discount factor (-)."""
+    """Discount factor per decision (-)."""
     learning_starts: int = 100
     """Uniform random actions before the first update (steps)."""
     train_freq: int = 1
@@ -468,6 +476,7 @@ def write_training(
     from lmrace.core.planners.learned import LearnedConfig
     from lmrace.core.report.training import plot_training, training_csv_text
     from lmrace.core.results import run_document, write_run_yaml
+    from lmrace.core.runs import source_version
 
     s = result.settings
     out_dir = Path(out_dir)
@@ -495,6 +504,7 @@ def write_training(
         laps_completed=len(done),
         crashes=sum(e.status == "crash" for e in result.episodes),
         wall_time_s=round(result.wall_s, 3),
+        source_version=source_version(),
         selected=result.selected.record() if result.selected else "final policy",
         evaluations=[e.record() for e in result.evaluations],
         select=dataclasses.asdict(s.select),
