@@ -3,8 +3,8 @@ CSVs compared).
 
     LMRACE_MAPS=<tracks folder> python benchmarks/bench_sweep.py [--repeat 2]
 
-The sweep: local-two-stage, mu 0.5 / 0.6 / 0.7 x lmr1, lmr2, lmr3 x 2 seeds, one lap each
-(18 runs). Prints each wall time, the speed-up of two workers over one (goal: >= 1.7 on 2
+The sweep: local-two-stage, mu 0.5 / 0.6 / 0.7 x lmr1, lmr2, lmr3 x 3 seeds, one lap each
+(27 runs). Prints each wall time, the speed-up of two workers over one (goal: >= 1.7 on 2
 cores) and whether both wrote the same summary.csv. Each repeat runs into fresh folders.
 """
 
@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 SWEEP = ["sweep", "-p", "local-two-stage", "--maps", "lmr1,lmr2,lmr3",
-         "--grid", "planner.mu=0.5:0.7:0.1", "--seeds", "2", "--laps", "1"]  # fmt: skip
+         "--grid", "planner.mu=0.5:0.7:0.1", "--seeds", "3", "--laps", "1"]  # fmt: skip
 
 
 def timed(args: list[str]) -> float:
