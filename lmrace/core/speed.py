@@ -84,6 +84,10 @@ class SpeedLimits:
         names = [f.name for f in fields(SpeedLimits)]
         return SpeedParams(**{name: getattr(self, name) for name in names}, **extra)
 
+    def grip_share(self, share: float) -> float:
+        """``share`` of the lateral grip the profile assumes, share · μ · ay_max (m/s²)."""
+        return share * self.mu * self.ay_max
+
     def check_limits(self) -> list[str]:
         """Problems with these limits (for a planner's ``__post_init__``)."""
         names = [f.name for f in fields(SpeedLimits)]

@@ -164,7 +164,7 @@ class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
         """Lateral acceleration of the steering speed cap (m/s²): ``steer_cap_share`` · mu ·
         ay_max when the share is set, else ``steer_cap_accel`` (None: no cap)."""
         if self.steer_cap_share is not None:
-            return self.steer_cap_share * self.mu * self.ay_max
+            return self.grip_share(self.steer_cap_share)
         return self.steer_cap_accel
 
     def pursuit_params(self) -> PurePursuitParams:

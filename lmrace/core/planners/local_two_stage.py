@@ -569,7 +569,7 @@ class LocalTwoStage:
         v_cmd = self._speed_command(plan, i, t, speed)
         cap = cfg.steer_cap_accel
         if cfg.steer_cap_share is not None:
-            cap = cfg.steer_cap_share * cfg.mu * cfg.ay_max
+            cap = cfg.grip_share(cfg.steer_cap_share)
         if cap > 0:
             v_cmd = min(v_cmd, steer_speed_cap(steer, cap, cfg.wheelbase))
         return Action(steer, self._shape_speed(v_cmd, speed))
