@@ -100,3 +100,33 @@ def test_lap_metrics_of_a_known_trace():
     assert m["lat_acc_p50_mps2"] == pytest.approx(3.0)
     assert m["steer_change_mean_rad"] == pytest.approx(0.01)
     assert m["speed_change_mean_mps"] == 0.0
+
+
+@pytest.mark.parametrize("asked_to_stop", [False, True])
+def test_an_exception_mid_race_closes_the_folder_with_its_cause(tmp_path, asked_to_stop):
+    """A failure closes the run as ``failed``; the same exception after the caller's stop
+    request (a signal inside a compiled module's import) as ``interrupted``."""
+    import yaml
+
+    from lmrace.core.experiment import RaceInterrupted, race_into, resolve_config
+    from lmrace.core.maps.discovery import BUNDLED_MAPS_DIR, load
+    from lmrace.core.planners.registry import planner_spec
+
+    spec = planner_spec("centreline-pp")
+    circuit = load("lmr1", [BUNDLED_MAPS_DIR])
+    steps = {"n": 0}
+
+    def on_step(lap: int, t: float) -> None:
+        steps["n"] += 1
+        if steps["n"] == 50:
+            raise ImportError("initialization failed")
+
+    folder = tmp_path / "run"
+    expected = RaceInterrupted if asked_to_stop else ImportError
+    with pytest.raises(expected):
+        race_into(folder, circuit, spec, resolve_config(spec), 2, on_step=on_step,
+                  stopped=lambda: asked_to_stop)  # fmt: skip
+    meta = yaml.safe_load((folder / "run.yaml").read_text())
+    assert meta["status"] == ("interrupted" if asked_to_stop else "failed")
+    assert meta["laps_done"] == 0
+    assert not any((folder / "traces").iterdir())

@@ -210,6 +210,7 @@ def race_into(
     command: Sequence[str] = (),
     lap_figure: LapFigure | None = None,
     after: Callable[[RaceResult], None] | None = None,
+    stopped: Callable[[], bool] = lambda: False,
     **race_options: Any,
 ) -> RaceOutcome:
     """Race into a run folder lap by lap (:mod:`lmrace.core.runs`), interruptibly.
@@ -218,9 +219,13 @@ def race_into(
     any lap; every finished lap is on disk before the next begins; ``after`` (final figures)
     runs before the folder is closed as ``complete``. On KeyboardInterrupt the folder is
     closed as ``interrupted`` holding exactly the finished laps, and
-    :class:`RaceInterrupted` (a KeyboardInterrupt) says how many.
+    :class:`RaceInterrupted` (a KeyboardInterrupt) says how many. Any other exception closes
+    the folder as ``failed`` and propagates, unless ``stopped()`` says the caller's stop
+    request caused it (a signal inside a compiled module's initialisation surfaces as that
+    module's ImportError): then it is an interrupt too.
 
     Args:
+        stopped: whether the caller was asked to stop (the command line's signal handlers).
         race_options: passed to :func:`run_race` (timers, sim_timers, on_step, snapshots).
     """
     fingerprint = run_fingerprint(spec.name, circuit, config, source_version())
@@ -232,7 +237,6 @@ def race_into(
         command=command, kept=kept, lap_figure=lap_figure, version=source_version(),
         extra={"track_yaml": str(circuit.source.yaml_path)},
     )  # fmt: skip
-    writer.start()
     period = config.simulator.dt * config.simulator.substeps
     rows: list[dict[str, object]] = [dict(r) for r in kept]
 
@@ -246,15 +250,19 @@ def race_into(
     user_on_lap = race_options.pop("on_lap", None)
     result = RaceResult(spec.name, circuit.name, config, starts, [])
     try:
+        writer.start()
         if len(kept) < laps:
             result = run_race(
                 circuit, spec, config, laps, first_lap=len(kept), on_lap=on_lap, **race_options
             )
         if after is not None:
             after(result)
-    except KeyboardInterrupt:
-        writer.close("interrupted")
-        raise RaceInterrupted(Path(folder), writer.laps_done) from None
+    except BaseException as exc:
+        if isinstance(exc, KeyboardInterrupt) or stopped():
+            writer.close("interrupted")
+            raise RaceInterrupted(Path(folder), writer.laps_done) from None
+        writer.close("failed")
+        raise
     writer.close("complete")
     return RaceOutcome(folder, result, len(kept), rows)
 

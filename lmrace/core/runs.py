@@ -13,8 +13,8 @@ Life of a folder (:class:`RunWriter`):
    ``laps.csv`` on disk; :meth:`RunWriter.close` reads that file back and removes the
    trace and figure of any lap without a row, so the folder holds exactly the finished
    laps, wherever an interrupt struck.
-3. :meth:`RunWriter.close` writes the final ``run.yaml`` with ``status: complete`` or
-   ``interrupted``.
+3. :meth:`RunWriter.close` writes the final ``run.yaml`` with ``status: complete``,
+   ``interrupted`` or ``failed`` (an exception of the code ended the run).
 
 A run's fingerprint hashes everything its numbers depend on: the code version, the
 planner, the track (centre line, widths, occupancy grid), every resolved parameter and the
@@ -221,7 +221,6 @@ def prepare_folder(
                 )
             kept = _kept_rows(folder, meta, laps)
     _probe_writable(folder)
-    (folder / TRACES_DIR).mkdir(exist_ok=True)
     return kept
 
 
@@ -290,8 +289,10 @@ class RunWriter:
         )
 
     def start(self) -> None:
-        """Write ``run.yaml`` with ``status: running`` (before the first new lap)."""
+        """Write ``run.yaml`` with ``status: running`` (before the first new lap), then make
+        the traces folder: an interrupt leaves either nothing or a folder with its run.yaml."""
         write_run_yaml(self.folder, self._document("running"))
+        (self.folder / TRACES_DIR).mkdir(exist_ok=True)
 
     def add_lap(self, log: LapLog, row: dict[str, object]) -> None:
         """Write one finished lap: its trace and figure, then ``laps.csv`` and ``run.yaml``."""
@@ -304,7 +305,7 @@ class RunWriter:
         self._rows = rows
         write_run_yaml(self.folder, self._document("running"))
 
-    def close(self, status: Literal["complete", "interrupted"]) -> None:
+    def close(self, status: Literal["complete", "interrupted", "failed"]) -> None:
         """Make the folder hold exactly the laps in ``laps.csv`` on disk (the files of a lap
         cut short are removed), then write the final ``run.yaml``."""
         self._rows = _read_rows(self.folder)
