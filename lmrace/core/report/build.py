@@ -123,7 +123,10 @@ def readme_table(
     summary: pd.DataFrame, maps: Sequence[str] = PAPER_MAPS, sources: str = ""
 ) -> str:
     """The README's results table: lap time, a_y p99 and compute per planner and track,
-    beside the paper's time for the same planner and mu; ``sources`` (what it was made
+    beside the paper's time for the same planner and mu. Compute is the median over the
+    tracks of each lap's median and p99 planner call (ms): the learned agents decide every
+    ``action.repeat``-th period and hold their command between, so their median is a held
+    call's and their p99 a decision's; ``sources`` (what it was made
     from, :attr:`Report.sources`) is the line above it."""
     from lmrace.core.report.paper import paper_lap_time
 
@@ -131,7 +134,7 @@ def readme_table(
     lines += [
         "| planner (mu) | "
         + " | ".join(f"{m} s (paper)" for m in maps)
-        + " | a_y p99 (m/s^2) | ms/step |",
+        + " | a_y p99 (m/s^2) | ms/step median (p99) |",
         "|---|" + "---|" * (len(maps) + 2),
     ]  # fmt: skip
     for key, group in summary.groupby(["planner", "mu", "localisation"], dropna=False, sort=True):
@@ -154,14 +157,14 @@ def readme_table(
             if group["lat_acc_p99_mps2"].notna().any()
             else math.nan
         )
-        ms = (
-            float(np.nanmedian(group["compute_median_ms"]))
-            if group["compute_median_ms"].notna().any()
-            else math.nan
+        ms, ms_p99 = (
+            float(np.nanmedian(group[column])) if group[column].notna().any() else math.nan
+            for column in ("compute_median_ms", "compute_p99_ms")
         )
         lines.append(
-            f"| {label(planner, mu, loc)} | " + " | ".join(cells) + f" | {a_y:.1f} | {ms:.2f} |"
-        )
+            f"| {label(planner, mu, loc)} | " + " | ".join(cells)
+            + f" | {a_y:.1f} | {ms:.2f} ({ms_p99:.2f}) |"
+        )  # fmt: skip
     return "\n".join(lines)
 
 
