@@ -33,8 +33,8 @@ def test_the_best_safe_setting_is_the_fastest_that_completes_every_lap():
 
 
 def test_every_run_of_a_frontier_has_saturating_tyres_at_the_road_friction():
-    key, requests = frontier_requests("ftg", ["a", "b"], 0.7, seeds=5, laps=5)
-    assert key == KNOBS["ftg"].key
+    keys, requests = frontier_requests("ftg", ["a", "b"], 0.7, seeds=5, laps=5)
+    assert keys == (KNOBS["ftg"].key,)
     assert len(requests) == len(KNOBS["ftg"].values) * 2 * 5
     assert all({"vehicle.tyre=saturating", "vehicle.mu=0.7"} <= set(r.overrides)
                for r in requests)  # fmt: skip
@@ -47,7 +47,7 @@ def test_every_knob_and_fixed_setting_is_a_field_of_its_planner():
 
     for name, knob in KNOBS.items():
         fields = {f.name for f in dataclasses.fields(planner_spec(name).config_cls)}
-        for key in (knob.key, *(item.split("=")[0] for item in knob.fixed)):
+        for key in (*knob.keys, *(item.split("=")[0] for item in knob.fixed)):
             section, field = key.split(".")
             assert section == "planner" and field in fields, (name, key)
 
@@ -78,3 +78,23 @@ def test_frontier_end_to_end_on_a_small_grid(tmp_path):
     assert "| 0.7 | ftg | lmr1 |" in text
     assert (out / "frontier_lmr1_mu0.7.png").read_bytes()[:4] == b"\x89PNG"
     assert len((out / "frontier.csv").read_text().splitlines()) == 1 + 2
+
+
+def test_a_variant_is_swept_with_every_setting_and_the_best_is_taken_over_both():
+    keys, requests = frontier_requests("global-two-stage", ["a"], 0.7, ["0.7", "0.8"], 2, 1)
+    assert keys == ("planner.mu", "planner.ax_max")
+    combos = {tuple(o for o in r.overrides if o.split("=")[0] in keys) for r in requests}
+    assert len(requests) == 2 * len(KNOBS["global-two-stage"].variant[1]) * 2
+    assert ("planner.mu=0.8", "planner.ax_max=4.0") in combos
+
+    def run(mu, ax, seed, done, time):
+        return {**row(mu, seed, 5, done, time), "planner.ax_max": ax}
+
+    rows = [
+        run("0.7", "5.0", 1, 5, 20.0), run("0.7", "4.0", 1, 5, 20.5),
+        run("0.8", "5.0", 1, 4, 19.0),  # a crash: not safe
+        run("0.8", "4.0", 1, 5, 19.6),
+    ]  # fmt: skip
+    (best,) = best_settings(rows, keys)
+    assert (best["setting"], best["variant"]) == ("0.8", "planner.ax_max=4.0")
+    assert best["lap_time_s"] == pytest.approx(19.6)

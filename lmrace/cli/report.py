@@ -320,19 +320,19 @@ def frontier(
     for mu in mus:
         for name in planner:
             given = values.split(",") if values else None
-            key, requests = frontier_requests(name, names, mu, given, seeds, laps,
-                                              overrides=tuple(set_ or ()))  # fmt: skip
-            plan.append((mu, name, key, requests))
+            keys, requests = frontier_requests(name, names, mu, given, seeds, laps,
+                                               overrides=tuple(set_ or ()))  # fmt: skip
+            plan.append((mu, name, keys, requests))
     total = sum(len(r) for *_, r in plan)
     progress, on_done = _grid_progress(total, "frontier")
     results = []
     try:
         with progress:
-            for mu, name, key, requests in plan:
+            for mu, name, keys, requests in plan:
                 root = out_dir / "runs" / f"road{mu:g}"
                 records = run_grid(requests, folders, root, jobs, dask, on_done, sys.argv)
-                rows = summary_rows(records, [(key, [])])
-                results.append((mu, name, key, rows, best_settings(rows, key)))
+                rows = summary_rows(records, [(key, []) for key in keys])
+                results.append((mu, name, keys, rows, best_settings(rows, keys)))
     except KeyboardInterrupt:
         kept = out_dir / "runs"
         raise Interrupted(f"finished runs are in {kept} (run again to continue)") from None

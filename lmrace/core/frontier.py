@@ -38,21 +38,34 @@ class Knob:
         fixed: overrides every run of the planner's frontier carries (``--set`` form,
             before the user's own): what the planner needs on tyres that saturate, where
             its defaults are tuned for the paper's linear tyres.
+        variant: a second parameter swept with every setting, (key, values): the best safe
+            setting is the fastest over both, so a planner whose best compromise differs
+            from track to track is not held to one (None: none).
     """
 
     key: str
     values: tuple[str, ...]
     fixed: tuple[str, ...] = ()
+    variant: tuple[str, tuple[str, ...]] | None = None
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The swept parameters: the knob, then the variant's."""
+        return (self.key,) if self.variant is None else (self.key, self.variant[0])
 
 
-TWO_STAGE_ON_GRIP = ("planner.steer_cap_share=0.75", "planner.ax_max=5.0")
-"""The two-stage planners on saturating tyres. ``steer_cap_share``: arcs pure pursuit
-steers tighter than the path (joining it, correcting an error) are driven at 0.75 of the
-assumed lateral grip, measured on the kinematic arc (the car understeers, so it really
-drives them gentler). ``ax_max`` 5.0 (at mu = 1, of 8.5): braking at the grip moves load
-off the rear axle (h / L = 0.22), whose share of the cornering force then saturates first
-and the car spins when it turns in while braking; planned braking and acceleration at
-5.0 mu m/s^2 keep the rear axle's grip for the corner."""
+TWO_STAGE_ON_GRIP = ("planner.steer_cap_share=0.75",)
+"""The two-stage planners on saturating tyres: arcs pure pursuit steers tighter than the
+path (joining it, correcting an error) are driven at 0.75 of the assumed lateral grip,
+measured on the kinematic arc (the car understeers, so it really drives them gentler)."""
+
+TWO_STAGE_BRAKING = ("planner.ax_max", ("4.0", "5.0"))
+"""The two-stage planners' planned braking and acceleration, swept beside mu (m/s^2 at
+mu = 1; the default 8.5 spins the car): braking at the grip moves load off the rear axle
+(h / L = 0.22), whose share of the cornering force then saturates first, and the car
+spins when it turns in while braking. Which of the two is faster depends on the track
+and the planner (the local planner replans its braking from a short horizon and often
+needs the gentler one), so both are tried and the best safe one kept."""
 
 TWO_STAGE_VALUES = ("0.6", "0.65", "0.7", "0.725", "0.75", "0.775", "0.8", "0.85")
 """The two-stage planners' assumed frictions tried by default: their lateral limit is
@@ -65,8 +78,8 @@ slower car slides less far in the few hundredths of a second before the gap is a
 
 
 KNOBS: dict[str, Knob] = {
-    "local-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP),
-    "global-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP),
+    "local-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP, TWO_STAGE_BRAKING),
+    "global-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP, TWO_STAGE_BRAKING),
     "local-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
     "global-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
     "ftg": Knob("planner.lateral_accel", ("3.0", "3.5", "4.0", "4.5", "5.0", "6.0"), FTG_ON_GRIP),
@@ -85,47 +98,62 @@ def frontier_requests(
     laps: int = 5,
     base_seed: int = 12345,
     overrides: Sequence[str] = (),
-) -> tuple[str, list[RunRequest]]:
-    """The runs of one planner's frontier at one road friction: (knob key, requests).
+) -> tuple[tuple[str, ...], list[RunRequest]]:
+    """The runs of one planner's frontier at one road friction: (swept keys, requests).
 
+    The knob's settings (``values`` or its own), each with every value of its ``variant``.
     Every run carries the saturating tyres, the road friction, the knob's ``fixed``
     overrides and then ``overrides`` (the user's, so they win)."""
     knob = KNOBS[planner]
     grid = [(knob.key, list(values or knob.values))]
+    if knob.variant is not None:
+        grid.append((knob.variant[0], list(knob.variant[1])))
     road = (*SATURATING, f"vehicle.mu={road_mu!r}", *knob.fixed, *overrides)
-    return knob.key, sweep_requests(planner, maps, grid, sweep_seeds(base_seed, seeds), laps, road)
+    requests = sweep_requests(planner, maps, grid, sweep_seeds(base_seed, seeds), laps, road)
+    return knob.keys, requests
 
 
-def best_settings(rows: Sequence[Mapping[str, object]], key: str) -> list[dict[str, object]]:
-    """Per (planner, map): the setting of ``key`` with the smallest mean lap time among those
-    whose every run completed every lap (``rows``: :func:`lmrace.core.sweep.summary_rows`).
+def variant_text(row: Mapping[str, object], keys: Sequence[str]) -> str:
+    """``key=value`` of every swept key after the knob (``""`` for a plain knob)."""
+    return ", ".join(f"{k}={row[k]}" for k in keys[1:])
+
+
+def best_settings(
+    rows: Sequence[Mapping[str, object]], keys: str | Sequence[str]
+) -> list[dict[str, object]]:
+    """Per (planner, map): the setting of the swept ``keys`` (the knob, then its variant's)
+    with the smallest mean lap time among those whose every run completed every lap
+    (``rows``: :func:`lmrace.core.sweep.summary_rows`).
 
     Returns:
-        One row per (planner, map): ``setting`` (None when no setting was safe), its lap time
-        (mean over the seeds' mean lap times), lateral acceleration p99 and the laps it drove.
+        One row per (planner, map): ``setting`` (the knob's value; None when no setting was
+        safe), ``variant`` (:func:`variant_text`), its lap time (mean over the seeds' mean
+        lap times), lateral acceleration p99 and the laps it drove.
     """
+    keys = (keys,) if isinstance(keys, str) else tuple(keys)
     best = []
     groups: dict[tuple[str, str], list[Mapping[str, object]]] = {}
     for row in rows:
         groups.setdefault((str(row["planner"]), str(row["map"])), []).append(row)
     for (planner, map_name), group in sorted(groups.items()):
-        settings: dict[str, list[Mapping[str, object]]] = {}
+        settings: dict[tuple[str, ...], list[Mapping[str, object]]] = {}
         for row in group:
-            settings.setdefault(str(row[key]), []).append(row)
+            settings.setdefault(tuple(str(row[k]) for k in keys), []).append(row)
         safe = []
-        for value, runs in settings.items():
+        for combo, runs in settings.items():
             laps = sum(int(r["laps"]) for r in runs)  # type: ignore[arg-type]
             done = sum(int(r["completed"]) for r in runs)  # type: ignore[arg-type]
             if laps and done == laps and not any(r["error"] for r in runs):
                 time = float(np.mean([float(r["lap_time_s"]) for r in runs]))  # type: ignore[arg-type]
                 a_y = float(np.median([float(r["lat_acc_p99_mps2"]) for r in runs]))  # type: ignore[arg-type]
-                safe.append((time, value, a_y, laps))
+                safe.append((time, combo, a_y, laps))
         if safe:
-            time, value, a_y, laps = min(safe)
-            best.append({"planner": planner, "map": map_name, "setting": value,
+            time, combo, a_y, laps = min(safe)
+            best.append({"planner": planner, "map": map_name, "setting": combo[0],
+                         "variant": variant_text(dict(zip(keys, combo, strict=True)), keys),
                          "lap_time_s": time, "lat_acc_p99_mps2": a_y, "laps": laps})  # fmt: skip
         else:
-            best.append({"planner": planner, "map": map_name, "setting": None,
+            best.append({"planner": planner, "map": map_name, "setting": None, "variant": "",
                          "lap_time_s": math.nan, "lat_acc_p99_mps2": math.nan,
                          "laps": 0})  # fmt: skip
     return best

@@ -95,6 +95,34 @@ class SpeedLimits:
 
 
 @dataclass(frozen=True)
+class SteerCapLimits(SpeedLimits):
+    """:class:`SpeedLimits` for a planner that also caps the speed of the arc it steers
+    (v ≤ √(a L / tan|δ|), :func:`lmrace.core.control.steer_speed_cap`), optionally at a
+    share of the lateral grip the profile assumes."""
+
+    steer_cap_share: float | None = None
+    """If set, the steering speed cap's lateral acceleration is this share of the lateral
+    grip the speed profile assumes, share · mu · ay_max, instead of the planner's
+    ``steer_cap_accel`` (-; None: ``steer_cap_accel``). The cap then follows the assumed
+    friction: on tyres that saturate, an arc pure pursuit steers beyond the grip (joining
+    the path, correcting an error) is driven slowly enough."""
+
+    RANGES: ClassVar[dict[str, tuple[float, float]]] = {"steer_cap_share": (0.01, 5.0)}
+    """Sensible range (checked by the configuration loader)."""
+
+    def steer_cap_of(self, accel: float | None) -> float | None:
+        """The cap's lateral acceleration (m/s²): the grip share when set, else ``accel``."""
+        return accel if self.steer_cap_share is None else self.grip_share(self.steer_cap_share)
+
+    def check_limits(self) -> list[str]:
+        problems = super().check_limits()
+        share = self.steer_cap_share
+        if share is not None and not share > 0:
+            problems.append(f"steer_cap_share must be > 0 (got {share})")
+        return problems
+
+
+@dataclass(frozen=True)
 class SpeedParams(SpeedLimits):
     """Friction, motor and speed limits of the speed profile (author's values by default)."""
 

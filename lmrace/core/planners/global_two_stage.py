@@ -55,7 +55,7 @@ from lmrace.core.planners.pose import (
     TruePose,
     make_pose_source,
 )
-from lmrace.core.speed import SpeedLimits
+from lmrace.core.speed import SteerCapLimits
 from lmrace.core.timing import NULL_TIMERS, Timers
 from lmrace.core.track import Track
 from lmrace.core.trajopt import (
@@ -75,7 +75,7 @@ CACHE_SUBDIR = "racelines"
 
 
 @dataclass(frozen=True)
-class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
+class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
     """Parameters of ``global-two-stage`` (the paper author's global values by default)."""
 
     mu: float = 0.7
@@ -113,12 +113,6 @@ class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
     steer_cap_accel: float | None = None
     """Lateral acceleration a of the steering speed cap √(a L / tan|δ|), applied for
     |δ| ≥ 0.03 rad (m/s²; the author's ART value is 1.2 g = 11.772); None: off."""
-    steer_cap_share: float | None = None
-    """If set, the steering speed cap's lateral acceleration is this share of the lateral
-    grip the speed profile assumes, share · mu · ay_max, instead of ``steer_cap_accel``
-    (-; None: ``steer_cap_accel``). The cap then follows the assumed friction: on tyres
-    that saturate, an arc pure pursuit steers beyond the grip (joining the raceline,
-    correcting an error) is driven slowly enough (:meth:`steer_cap`)."""
     offset_gain: float = 0.0
     """Lookahead at least this times the distance to the raceline (0: the plain law) (-)."""
     join_distance: float = 4.0
@@ -140,8 +134,6 @@ class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
         problems = self.check_limits() + self.check_localisation()
         if self.lookahead_const <= 0 or self.wheelbase <= 0:
             problems.append("lookahead_const and wheelbase must be > 0")
-        if self.steer_cap_share is not None and not self.steer_cap_share > 0:
-            problems.append(f"steer_cap_share must be > 0 (got {self.steer_cap_share})")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -160,13 +152,6 @@ class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
             speed=self.speed_params(exponent=self.dyn_model_exp),
         )
 
-    def steer_cap(self) -> float | None:
-        """Lateral acceleration of the steering speed cap (m/s²): ``steer_cap_share`` · mu ·
-        ay_max when the share is set, else ``steer_cap_accel`` (None: no cap)."""
-        if self.steer_cap_share is not None:
-            return self.grip_share(self.steer_cap_share)
-        return self.steer_cap_accel
-
     def pursuit_params(self) -> PurePursuitParams:
         """The pure-pursuit parameters these settings select."""
         return PurePursuitParams(
@@ -174,7 +159,7 @@ class GlobalTwoStageConfig(SpeedLimits, LocalisationOptions, PlannerConfig):
             l_s=self.lookahead_speed,
             wheelbase=self.wheelbase,
             max_steer=self.max_steer,
-            cap_accel=self.steer_cap(),
+            cap_accel=self.steer_cap_of(self.steer_cap_accel),
             offset_gain=self.offset_gain,
             speed_preview=self.speed_preview,
         )

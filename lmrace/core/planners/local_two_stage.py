@@ -112,7 +112,7 @@ from lmrace.core.mincurv import (
     anchor_reference,
 )
 from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
-from lmrace.core.speed import SpeedLimits, speed_profile
+from lmrace.core.speed import SteerCapLimits, speed_profile
 from lmrace.core.timing import Timers
 from lmrace.core.trajopt import numerical_heading_curvature
 
@@ -132,7 +132,7 @@ nominal 1.8 m projection moves the centre line sideways each time."""
 
 
 @dataclass(frozen=True)
-class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
+class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Parameters of ``local-two-stage``: the paper author's values with his bugs fixed,
     and lmrace's choices for smooth commands (each marked with the author's value;
     ``configs/author.yaml`` restores them)."""
@@ -186,11 +186,6 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
     and must be able to drive the arc pure pursuit commands. The arc is the kinematic
     one; the car understeers, so the lateral acceleration it really reaches at the cap is
     lower (the author's global planner: 1.2 g = 11.77)."""
-    steer_cap_share: float | None = None
-    """If set, the steering speed cap's lateral acceleration is this share of the lateral
-    grip the speed profile assumes, share · mu · ay_max, instead of ``steer_cap_accel``
-    (-; None: ``steer_cap_accel``): the cap then follows the assumed friction, which
-    matters on tyres that saturate."""
     speed_filter: float = 0.2
     """Time constant τ of the first-order filter on the speed command,
     v_k = v_k-1 + Δt / (τ + Δt) (v_raw - v_k-1) (s; 0 = off, the author's): it removes the
@@ -268,8 +263,6 @@ class LocalTwoStageConfig(SpeedLimits, PlannerConfig):
                         "min_fallback_length", "consistency_weight",
                         "speed_headroom", "speed_filter")  # fmt: skip
         bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
-        if self.steer_cap_share is not None and not self.steer_cap_share > 0:
-            bad.append(f"steer_cap_share must be > 0 (got {self.steer_cap_share})")
         if bad:
             raise ValueError("; ".join(bad))
         if self.start_speed == "measured" and self.preview_const <= 0:
@@ -567,9 +560,7 @@ class LocalTwoStage:
         l_d = cfg.lookahead_const + cfg.lookahead_speed * max(float(speed), 0.0)
         steer, _ = pursuit_steer(plan.path, car, False, (i, t), l_d, cfg.wheelbase, cfg.max_steer)
         v_cmd = self._speed_command(plan, i, t, speed)
-        cap = cfg.steer_cap_accel
-        if cfg.steer_cap_share is not None:
-            cap = cfg.grip_share(cfg.steer_cap_share)
+        cap = cfg.steer_cap_of(cfg.steer_cap_accel)
         if cap > 0:
             v_cmd = min(v_cmd, steer_speed_cap(steer, cap, cfg.wheelbase))
         return Action(steer, self._shape_speed(v_cmd, speed))

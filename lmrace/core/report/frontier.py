@@ -1,12 +1,12 @@
 """A frontier's files (``lmrace frontier``): every run, the best safe settings, figures.
 
-* ``frontier.csv``: every run (road mu, planner, knob setting, track, seed, laps, lap time,
-  lateral acceleration p99);
+* ``frontier.csv``: every run (road mu, planner, knob setting and variant, track, seed,
+  laps, lap time, lateral acceleration p99);
 * ``best.csv`` and ``frontier.md``: per road mu, planner and track, the best safe setting,
   its lap time and lateral acceleration, the physical limit and the gap to it, and for the
   local two-stage planner the gap to the global two-stage planner's best safe lap;
 * ``frontier_<map>_mu<road>.png``: lap time (completed laps) and completion rate against
-  the setting, one line per planner, the physical limit dashed.
+  the setting, one line per planner and variant, the physical limit dashed.
 """
 
 from __future__ import annotations
@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lmrace.core.frontier import variant_text
 from lmrace.core.io import write_text_atomic
 from lmrace.core.report.figures import _pyplot, _save
 from lmrace.core.results import DECIMALS, dict_rows_text
 
-Result = tuple[float, str, str, list[dict[str, object]], list[dict[str, object]]]
-"""(road mu, planner, knob key, summary rows, best rows) of one planner at one road mu."""
+Result = tuple[float, str, tuple[str, ...], list[dict[str, object]], list[dict[str, object]]]
+"""(road mu, planner, swept keys (the knob's first), summary rows, best rows) of one
+planner at one road mu."""
 LOCAL, GLOBAL = "local-two-stage", "global-two-stage"
 
 
@@ -33,14 +35,15 @@ def write_frontier(
     out = Path(out)
     runs: list[dict[str, object]] = []
     best: list[dict[str, object]] = []
-    for mu, _planner, key, rows, picks in results:
+    for mu, _planner, keys, rows, picks in results:
         for row in rows:
-            runs.append({"road_mu": mu, "knob": key, "setting": row[key],
-                         **{k: v for k, v in row.items() if k != key}})  # fmt: skip
+            runs.append({"road_mu": mu, "knob": keys[0], "setting": row[keys[0]],
+                         "variant": variant_text(row, keys),
+                         **{k: v for k, v in row.items() if k not in keys}})  # fmt: skip
         for pick in picks:
             limit = limits.get((str(pick["map"]), mu), math.nan)
             time = float(pick["lap_time_s"])  # type: ignore[arg-type]
-            best.append({"road_mu": mu, "knob": key, **pick, "limit_s": limit,
+            best.append({"road_mu": mu, "knob": keys[0], **pick, "limit_s": limit,
                          "gap_to_limit_pct": 100.0 * (time - limit) / limit})  # fmt: skip
     for row in best:
         if row["planner"] == LOCAL:
@@ -81,6 +84,8 @@ def frontier_markdown(best: Sequence[Mapping[str, object]]) -> str:
     ]  # fmt: skip
     for r in best:
         setting = "none safe" if r["setting"] is None else f"{r['knob']} = {r['setting']}"
+        if r["setting"] is not None and r.get("variant"):
+            setting += f" ({r['variant']})"
         vs_global = r.get("gap_to_global_pct")
         vs_global_text = "-" if vs_global is None else f"{_num(vs_global, 1)} %"
         lines.append(
@@ -97,8 +102,10 @@ def plot_frontier(
     """Lap time and completion against each planner's setting on one track and road mu."""
     plt = _pyplot()
     fig, (ax_t, ax_c) = plt.subplots(2, 1, figsize=(7.5, 6.5))
-    for planner in sorted({str(r["planner"]) for r in rows}):
-        sel = [r for r in rows if r["planner"] == planner]
+    lines = sorted({(str(r["planner"]), str(r.get("variant", ""))) for r in rows})
+    for planner, variant in lines:
+        sel = [r for r in rows if r["planner"] == planner and str(r.get("variant", "")) == variant]
+        name = f"{planner}, {variant}" if variant else planner
         values = sorted({str(r["setting"]) for r in sel}, key=float)
         times, done = [], []
         for v in values:
@@ -107,8 +114,8 @@ def plot_frontier(
             times.append(float(np.mean(finite)) if finite else math.nan)
             done.append(float(np.mean([float(r["completion"]) for r in runs])))  # type: ignore[arg-type]
         x = np.arange(len(values))
-        ax_t.plot(x, times, "o-", label=f"{planner} ({sel[0]['knob']})")
-        ax_c.plot(x, done, "o-", label=planner)
+        ax_t.plot(x, times, "o-", label=f"{name} ({sel[0]['knob']})")
+        ax_c.plot(x, done, "o-", label=name)
         for xi, v in zip(x, values, strict=True):
             ax_c.annotate(v, (xi, done[xi]), fontsize=6, textcoords="offset points",
                           xytext=(0, 4))  # fmt: skip
