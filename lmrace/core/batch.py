@@ -16,19 +16,25 @@ A car whose lap ended (complete, crash, timeout) is frozen: later steps skip it 
 reset, and its row of a step's scans is NaN. Cars can be reset one by one
 (``reset(starts, rngs, cars=...)``), as a vectorised environment needs.
 
-A step can be spread over ``workers`` threads, each taking a contiguous block of cars with
-its own scratch arrays: the compiled kernels and NumPy's normal draws (nearly all of a
-step's time) release the GIL. Threads change the speed only.
+The scans, nearly all of a step's time, can be spread over ``workers`` threads: one
+compiled call casts every car's scan in a ``prange`` loop on numba's threads, each car with
+its own scratch arrays. The noise is drawn before it, car by car, by NumPy in the calling
+thread (~12 us a car, the serial part of a step). Measured on 2 cores
+(``benchmarks/bench_simulator.py``), these did not pay: Python threads each taking a block
+of cars with its own draws (the first design; they hand the GIL back and forth at every
+call and were slower than one thread), NumPy's draws split over two Python threads, and
+numba's own ``Generator`` drawing inside the parallel loop (the same numbers, no faster).
+Threads change the speed only.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from lmrace.core import physics
 from lmrace.core.collision import body_points
@@ -140,6 +146,36 @@ def batch_period(
 
 
 @njit(cache=True, nogil=True)
+def _scan_car(
+    i: int,
+    scanning: np.ndarray,
+    noisy: np.ndarray,
+    states: np.ndarray,
+    cos_beams: np.ndarray,
+    sin_beams: np.ndarray,
+    field: np.ndarray,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+    max_range: float,
+    normals: np.ndarray,
+    noise_std: float,
+    out: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
+) -> None:
+    """Car ``i`` of :func:`batch_scan`."""
+    if scanning[i]:
+        noisy_scan_into(
+            states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
+            resolution, origin_x, origin_y, max_range,
+            normals[i] if noisy[i] else np.empty(0), noise_std, out[i], works[i], actives[i],
+        )  # fmt: skip
+    else:
+        out[i, :] = np.nan
+
+
+@njit(cache=True, nogil=True)
 def batch_scan(
     scanning: np.ndarray,
     noisy: np.ndarray,
@@ -154,22 +190,44 @@ def batch_scan(
     normals: np.ndarray,
     noise_std: float,
     out: np.ndarray,
-    work: np.ndarray,
-    active: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
 ) -> None:
     """:func:`lmrace.core.lidar.noisy_scan_into` from the pose of every car ``i`` with
-    ``scanning[i]`` into ``out[i]`` (with ``normals[i]`` when ``noisy[i]``); NaN rows for the
-    others."""
-    none = np.empty(0)
+    ``scanning[i]`` into ``out[i]`` (with ``normals[i]`` when ``noisy[i]``), with car i's
+    scratch ``works[i]``, ``actives[i]``; NaN rows for the others."""
     for i in range(states.shape[0]):
-        if scanning[i]:
-            noisy_scan_into(
-                states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
-                resolution, origin_x, origin_y, max_range,
-                normals[i] if noisy[i] else none, noise_std, out[i], work, active,
-            )  # fmt: skip
-        else:
-            out[i, :] = np.nan
+        _scan_car(
+            i, scanning, noisy, states, cos_beams, sin_beams, field, resolution, origin_x,
+            origin_y, max_range, normals, noise_std, out, works, actives,
+        )  # fmt: skip
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def batch_scan_parallel(
+    scanning: np.ndarray,
+    noisy: np.ndarray,
+    states: np.ndarray,
+    cos_beams: np.ndarray,
+    sin_beams: np.ndarray,
+    field: np.ndarray,
+    resolution: float,
+    origin_x: float,
+    origin_y: float,
+    max_range: float,
+    normals: np.ndarray,
+    noise_std: float,
+    out: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
+) -> None:
+    """:func:`batch_scan` with the cars spread over numba's threads
+    (``numba.set_num_threads``)."""
+    for i in prange(states.shape[0]):
+        _scan_car(
+            i, scanning, noisy, states, cos_beams, sin_beams, field, resolution, origin_x,
+            origin_y, max_range, normals, noise_std, out, works, actives,
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -236,7 +294,8 @@ class BatchSimulator:
         track, grid, config: as :class:`lmrace.core.simulator.Simulator`, shared by the cars.
         n: number of cars (>= 1).
         timers: "sim_step" per batch step (all cars together).
-        workers: threads sharing the cars (1: all in the calling thread).
+        workers: numba threads the scans are spread over (1: all in the calling thread;
+            at most ``numba.config.NUMBA_NUM_THREADS``, the machine's cores).
     """
 
     def __init__(
@@ -274,12 +333,9 @@ class BatchSimulator:
         self._last = np.zeros((n, 2))  # the commands of the previous step
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._normals = np.empty((n, beams))
-        blocks = [b for b in np.array_split(np.arange(n), workers) if b.size]
-        self._blocks = [(int(b[0]), int(b[-1]) + 1) for b in blocks]
-        self._scratch = [
-            (np.empty((WORK_ROWS, beams)), np.empty(beams, dtype=np.uint64)) for _ in self._blocks
-        ]
-        self._pool = ThreadPoolExecutor(len(self._blocks) - 1) if len(self._blocks) > 1 else None
+        self.workers = min(workers, numba.config.NUMBA_NUM_THREADS)
+        self._works = np.empty((n, WORK_ROWS, beams))
+        self._actives = np.empty((n, beams), dtype=np.uint64)
         points, arc, ds, half, length = self.trackers[0].arrays
         constants = PeriodArrays.build(
             dt=self._dt, substeps=sim.substeps, integrator=integrator_code(sim.integrator),
@@ -331,7 +387,7 @@ class BatchSimulator:
             self._rngs[i] = rng
             scanning[i] = True
         scans = np.empty((self.n, self.scanner.num_beams))
-        self._run_blocks(lambda k: self._scan_block(k, scanning[slice(*self._blocks[k])], scans))
+        self._scan(scanning, scans)
         scans.setflags(write=False)
         return self._observation(scans)
 
@@ -344,7 +400,17 @@ class BatchSimulator:
         t_step = self.timers.start()
         times = np.empty(self.n)
         scans = np.empty((self.n, self.scanner.num_beams))
-        self._run_blocks(self._step_block, actions, times, scans)
+        running = self._status == _RUNNING
+        batch_period(
+            actions, self._status, self._k, self.max_steps, self._last, times, self._lost,
+            self._states, self._bufs, self._heads, *self._shared_car, self._tracker_indices,
+            *self._shared_track, self._lines, self._laps, self._counters,
+        )  # fmt: skip
+        for i in np.flatnonzero(self._lost):  # cars that left their tracker's window
+            state = self._states[i]
+            s_now = self.trackers[i].relocate(float(state[S_X]), float(state[S_Y]))
+            advance_covered(self._laps[i], s_now, self.track.length)
+        self._scan(running & (self._status == _RUNNING), scans)
         scans.setflags(write=False)
         self.timers.stop("sim_step", t_step)
         return BatchStep(
@@ -362,48 +428,25 @@ class BatchSimulator:
         """(N,) bool: the cars whose lap is still running."""
         return self._status == _RUNNING
 
-    # ------------------------------------------------------------------ blocks of cars
-    def _run_blocks(self, job, *args) -> None:
-        """``job(k, *args)`` for every block k of cars, on the worker threads."""
-        if self._pool is None:
-            job(0, *args)
-            return
-        futures = [self._pool.submit(job, k, *args) for k in range(1, len(self._blocks))]
-        job(0, *args)
-        for future in futures:
-            future.result()
-
-    def _step_block(self, k: int, actions: np.ndarray, times: np.ndarray, scans: np.ndarray):
-        """One step of block ``k``: the compiled period, relocations, noise and scans."""
-        lo, hi = self._blocks[k]
-        status = self._status[lo:hi]
-        running = status == _RUNNING
-        batch_period(
-            actions[lo:hi], status, self._k[lo:hi], self.max_steps, self._last[lo:hi],
-            times[lo:hi], self._lost[lo:hi], self._states[lo:hi], self._bufs[lo:hi],
-            self._heads[lo:hi], *self._shared_car, self._tracker_indices[lo:hi],
-            *self._shared_track, self._lines[lo:hi], self._laps[lo:hi], self._counters[lo:hi],
-        )  # fmt: skip
-        for i in lo + np.flatnonzero(self._lost[lo:hi]):  # cars that left their window
-            state = self._states[i]
-            s_now = self.trackers[i].relocate(float(state[S_X]), float(state[S_Y]))
-            advance_covered(self._laps[i], s_now, self.track.length)
-        self._scan_block(k, running & (status == _RUNNING), scans)
-
-    def _scan_block(self, k: int, scanning: np.ndarray, scans: np.ndarray) -> None:
-        """The scans of the cars of block ``k`` flagged in ``scanning`` (block-local)."""
-        lo, hi = self._blocks[k]
-        noisy = np.zeros(hi - lo, dtype=bool)
-        for j in np.flatnonzero(scanning):
-            rng = self._rngs[lo + j]
+    # ------------------------------------------------------------------ scans
+    def _scan(self, scanning: np.ndarray, scans: np.ndarray) -> None:
+        """The scans of the cars flagged in ``scanning`` into their rows of ``scans`` (NaN
+        rows for the others): each noisy car's normals drawn from its generator, then one
+        compiled call on ``workers`` threads."""
+        noisy = np.zeros(self.n, dtype=bool)
+        for i in np.flatnonzero(scanning):
+            rng = self._rngs[i]
             if rng is not None:
-                rng.standard_normal(out=self._normals[lo + j])
-                noisy[j] = True
+                rng.standard_normal(out=self._normals[i])
+                noisy[i] = True
         cos, sin, field, res, origin_x, origin_y, max_range, noise_std = self._scan_constants
-        work, active = self._scratch[k]
-        batch_scan(
-            scanning, noisy, self._states[lo:hi], cos, sin, field, res, origin_x, origin_y,
-            max_range, self._normals[lo:hi], noise_std, scans[lo:hi], work, active,
+        kernel = batch_scan
+        if self.workers > 1:
+            numba.set_num_threads(self.workers)
+            kernel = batch_scan_parallel
+        kernel(
+            scanning, noisy, self._states, cos, sin, field, res, origin_x, origin_y,
+            max_range, self._normals, noise_std, scans, self._works, self._actives,
         )  # fmt: skip
 
     def _observation(self, scans: np.ndarray) -> BatchObservation:
