@@ -151,28 +151,22 @@ def _scan_car(
     scanning: np.ndarray,
     noisy: np.ndarray,
     states: np.ndarray,
-    cos_beams: np.ndarray,
-    sin_beams: np.ndarray,
-    field: np.ndarray,
-    resolution: float,
-    origin_x: float,
-    origin_y: float,
-    max_range: float,
+    scanner: tuple,
     normals: np.ndarray,
-    noise_std: float,
     out: np.ndarray,
     works: np.ndarray,
     actives: np.ndarray,
 ) -> None:
     """Car ``i`` of :func:`batch_scan`."""
-    if scanning[i]:
-        noisy_scan_into(
-            states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
-            resolution, origin_x, origin_y, max_range,
-            normals[i] if noisy[i] else np.empty(0), noise_std, out[i], works[i], actives[i],
-        )  # fmt: skip
-    else:
+    if not scanning[i]:
         out[i, :] = np.nan
+        return
+    cos_beams, sin_beams, field, resolution, origin_x, origin_y, max_range, noise_std = scanner
+    noisy_scan_into(
+        states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
+        resolution, origin_x, origin_y, max_range,
+        normals[i] if noisy[i] else np.empty(0), noise_std, out[i], works[i], actives[i],
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -180,27 +174,18 @@ def batch_scan(
     scanning: np.ndarray,
     noisy: np.ndarray,
     states: np.ndarray,
-    cos_beams: np.ndarray,
-    sin_beams: np.ndarray,
-    field: np.ndarray,
-    resolution: float,
-    origin_x: float,
-    origin_y: float,
-    max_range: float,
+    scanner: tuple,
     normals: np.ndarray,
-    noise_std: float,
     out: np.ndarray,
     works: np.ndarray,
     actives: np.ndarray,
 ) -> None:
     """:func:`lmrace.core.lidar.noisy_scan_into` from the pose of every car ``i`` with
     ``scanning[i]`` into ``out[i]`` (with ``normals[i]`` when ``noisy[i]``), with car i's
-    scratch ``works[i]``, ``actives[i]``; NaN rows for the others."""
+    scratch ``works[i]``, ``actives[i]``; NaN rows for the others. ``scanner``: the
+    scanner's constants (:attr:`lmrace.core.lidar.ScanSimulator.kernel_args`)."""
     for i in range(states.shape[0]):
-        _scan_car(
-            i, scanning, noisy, states, cos_beams, sin_beams, field, resolution, origin_x,
-            origin_y, max_range, normals, noise_std, out, works, actives,
-        )  # fmt: skip
+        _scan_car(i, scanning, noisy, states, scanner, normals, out, works, actives)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -208,15 +193,8 @@ def batch_scan_parallel(
     scanning: np.ndarray,
     noisy: np.ndarray,
     states: np.ndarray,
-    cos_beams: np.ndarray,
-    sin_beams: np.ndarray,
-    field: np.ndarray,
-    resolution: float,
-    origin_x: float,
-    origin_y: float,
-    max_range: float,
+    scanner: tuple,
     normals: np.ndarray,
-    noise_std: float,
     out: np.ndarray,
     works: np.ndarray,
     actives: np.ndarray,
@@ -224,10 +202,7 @@ def batch_scan_parallel(
     """:func:`batch_scan` with the cars spread over numba's threads
     (``numba.set_num_threads``)."""
     for i in prange(states.shape[0]):
-        _scan_car(
-            i, scanning, noisy, states, cos_beams, sin_beams, field, resolution, origin_x,
-            origin_y, max_range, normals, noise_std, out, works, actives,
-        )  # fmt: skip
+        _scan_car(i, scanning, noisy, states, scanner, normals, out, works, actives)
 
 
 @dataclass(frozen=True)
@@ -439,15 +414,12 @@ class BatchSimulator:
             if rng is not None:
                 rng.standard_normal(out=self._normals[i])
                 noisy[i] = True
-        cos, sin, field, res, origin_x, origin_y, max_range, noise_std = self._scan_constants
         kernel = batch_scan
         if self.workers > 1:
             numba.set_num_threads(self.workers)
             kernel = batch_scan_parallel
-        kernel(
-            scanning, noisy, self._states, cos, sin, field, res, origin_x, origin_y,
-            max_range, self._normals, noise_std, scans, self._works, self._actives,
-        )  # fmt: skip
+        kernel(scanning, noisy, self._states, self._scan_constants, self._normals, scans,
+               self._works, self._actives)  # fmt: skip
 
     def _observation(self, scans: np.ndarray) -> BatchObservation:
         return BatchObservation(
