@@ -94,12 +94,17 @@ def test_lap_metrics_of_a_known_trace():
     trace = np.zeros((n, len(TRACE_COLUMNS)))
     trace[:, TRACE_COLUMNS.index("v")] = np.linspace(8.0, 4.0, n)  # 0.4 m/s per 0.04 s
     trace[:, TRACE_COLUMNS.index("yaw_rate")] = 0.5
-    trace[:, TRACE_COLUMNS.index("steer_cmd")] = np.arange(n) * 0.01
+    trace[:, TRACE_COLUMNS.index("steer_cmd")] = 0.05 + np.arange(n) * 0.01
+    trace[:, TRACE_COLUMNS.index("speed_cmd")] = 8.0  # top speed at once, from rest
     m = lap_metrics(trace, 0.04)
     assert m["brake_peak_mps2"] == pytest.approx(10.0)
     assert m["lat_acc_p50_mps2"] == pytest.approx(3.0)
-    assert m["steer_change_mean_rad"] == pytest.approx(0.01)
-    assert m["speed_change_mean_mps"] == 0.0
+    # the first change is from the zero commands of the car at rest
+    assert m["steer_change_mean_rad"] == pytest.approx((0.05 + 10 * 0.01) / n)
+    assert m["speed_change_mean_mps"] == pytest.approx(8.0 / n)
+    ramp = trace.copy()
+    ramp[:, TRACE_COLUMNS.index("speed_cmd")] = np.minimum(np.arange(1, n + 1) * 2.0, 8.0)
+    assert lap_metrics(ramp, 0.04)["speed_change_mean_mps"] == pytest.approx(8.0 / n)
 
 
 @pytest.mark.parametrize("asked_to_stop", [False, True])

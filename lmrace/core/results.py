@@ -93,7 +93,10 @@ def lap_metrics(trace: np.ndarray, period: float) -> dict[str, float]:
     * lateral acceleration a_y = v r (speed times yaw rate, the steady-state value),
       |a_y| median and 99th percentile over the planner steps (m/s^2);
     * peak braking: the largest speed drop between planner steps per period (m/s^2);
-    * mean absolute change of the steering and of the speed command per planner step.
+    * mean absolute change of the steering and of the speed command per planner step,
+      the first from the car's zero commands at rest (a lap starts standing): a planner
+      that commands its top speed at once and one that ramps up to it both count the
+      launch, once.
 
     Args:
         trace: (steps, len(TRACE_COLUMNS)) lap trace.
@@ -104,14 +107,14 @@ def lap_metrics(trace: np.ndarray, period: float) -> dict[str, float]:
     a_lat = np.abs(trace[:, T_V] * trace[:, T_YAW_RATE])
     dv = np.diff(trace[:, T_V])
     brake = float(max(-dv.min() / period, 0.0)) if dv.size else 0.0
-    d_steer = np.abs(np.diff(trace[:, T_STEER_CMD]))
-    d_speed = np.abs(np.diff(trace[:, T_SPEED_CMD]))
+    d_steer = np.abs(np.diff(trace[:, T_STEER_CMD], prepend=0.0))
+    d_speed = np.abs(np.diff(trace[:, T_SPEED_CMD], prepend=0.0))
     return {
         "lat_acc_p50_mps2": float(np.median(a_lat)),
         "lat_acc_p99_mps2": float(np.percentile(a_lat, 99)),
         "brake_peak_mps2": brake,
-        "steer_change_mean_rad": float(d_steer.mean()) if d_steer.size else 0.0,
-        "speed_change_mean_mps": float(d_speed.mean()) if d_speed.size else 0.0,
+        "steer_change_mean_rad": float(d_steer.mean()),
+        "speed_change_mean_mps": float(d_speed.mean()),
     }
 
 
