@@ -22,8 +22,10 @@ its own scratch arrays. The noise is drawn before it, car by car, by NumPy in th
 thread (~12 us a car, the serial part of a step). Measured on 2 cores
 (``benchmarks/bench_simulator.py``), these did not pay: Python threads each taking a block
 of cars with its own draws (the first design; they hand the GIL back and forth at every
-call and were slower than one thread), NumPy's draws split over two Python threads, and
-numba's own ``Generator`` drawing inside the parallel loop (the same numbers, no faster).
+call and were slower than one thread), NumPy's draws split over two Python threads,
+numba's own ``Generator`` drawing inside the parallel loop (the same numbers, no faster),
+and the parallel cast on a thread of its own while the calling thread draws (three busy
+threads on two cores: 1.25x against 1.6x).
 Threads change the speed only.
 """
 
