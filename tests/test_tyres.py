@@ -62,8 +62,8 @@ def test_small_slips_agree_with_the_linear_tyres(slip_deg):
         force = magic_formula(slip, k, 0.7 * load, car.tyre_shape)
         assert force == pytest.approx(k * slip, rel=0.01)
     # and the axle forces of the model at that front slip (the car going straight)
-    f_f, f_r = car.g * car.lr, car.g * car.lf
-    fy_f, _, a = axle_forces(slip, 3.0, 0.0, 0.0, 0.0, f_f, f_r, car.h, car.mu, car.m,
+    f_f = car.g * car.lr  # the front axle's static load term (m^2/s^2)
+    fy_f, _, a = axle_forces(slip, 3.0, 0.0, 0.0, 0.0, car.h, car.mu, car.m,
                              car.wheelbase, car.lf, car.lr, car.C_Sf, car.C_Sr, car.g,
                              car.tyre_shape)  # fmt: skip
     linear = car.mu * car.C_Sf * (car.m * f_f / car.wheelbase) * slip
@@ -72,8 +72,8 @@ def test_small_slips_agree_with_the_linear_tyres(slip_deg):
 
 def test_cornering_leaves_less_grip_for_the_acceleration():
     car = VehicleParams(tyre="saturating", mu=0.7)
-    args = (car.g * car.lr, car.g * car.lf, car.h, car.mu, car.m, car.wheelbase, car.lf,
-            car.lr, car.C_Sf, car.C_Sr, car.g, car.tyre_shape)  # fmt: skip
+    args = (car.h, car.mu, car.m, car.wheelbase, car.lf, car.lr, car.C_Sf, car.C_Sr, car.g,
+            car.tyre_shape)  # fmt: skip
     _, _, straight = axle_forces(0.0, 5.0, 0.0, 0.0, 9.0, *args)
     assert straight == pytest.approx(0.7 * 9.81)
     fy_f, _, cornering = axle_forces(0.25, 5.0, 0.0, 0.0, 9.0, *args)  # front slip 0.25 rad

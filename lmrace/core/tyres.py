@@ -42,16 +42,15 @@ def _lateral(
 
 @njit(cache=True)
 def axle_forces(
-    delta: float, v: float, r: float, beta: float, a: float, static_f: float,
-    static_r: float, h: float, mu: float, m: float, wheelbase: float, lf: float, lr: float,
-    c_sf: float, c_sr: float, g: float, shape: float,
+    delta: float, v: float, r: float, beta: float, a: float, h: float, mu: float, m: float,
+    wheelbase: float, lf: float, lr: float, c_sf: float, c_sr: float, g: float, shape: float,
 ) -> tuple[float, float, float]:
     """Lateral axle forces (N) and the acceleration the grip allows (m/s^2).
 
     Slip angles as the linear model (small angles): alpha_f = delta - beta - l_f r / v,
-    alpha_r = -beta + l_r r / v. Axle loads with load transfer, F_z = m (static -+ a h) / l
-    (``static_f`` = g l_r, ``static_r`` = g l_f). Stiffness K = mu C_S F_z, the linear
-    model's; peak D = mu F_z.
+    alpha_r = -beta + l_r r / v. Axle loads with load transfer, F_z = m (g l_r - a h) / l
+    (front) and m (g l_f + a h) / l (rear). Stiffness K = mu C_S F_z, the linear model's;
+    peak D = mu F_z.
 
     Friction ellipse, lateral first: at the loads of the requested acceleration ``a`` the
     axles use the shares u = |F_y| / (mu F_z) of their grip; the acceleration is then
@@ -63,8 +62,8 @@ def axle_forces(
         (F_yf, F_yr, a): the forces at the final loads and the allowed acceleration.
     """
     for _ in range(2):  # the requested acceleration, then the one the grip allows
-        fz_f = m * (static_f - a * h) / wheelbase
-        fz_r = m * (static_r + a * h) / wheelbase
+        fz_f = m * (g * lr - a * h) / wheelbase
+        fz_r = m * (g * lf + a * h) / wheelbase
         fy_f, fy_r = _lateral(delta, v, r, beta, fz_f, fz_r, mu, lf, lr, c_sf, c_sr, shape)
         use = max(abs(fy_f) / (mu * fz_f), abs(fy_r) / (mu * fz_r))
         room = mu * g * math.sqrt(max(1.0 - use * use, 0.0))

@@ -328,15 +328,13 @@ def _model(x, sv: float, a: float, p: np.ndarray):
     g = p[P_G]
     m = p[P_M]
     i_z = p[P_I_Z]
-    f_f = g * lr - a * h
-    f_r = g * lf + a * h
     if p[P_TYRE] == _SATURATING:
         # The same single-track model in force form: I_z r' = l_f F_yf - l_r F_yr and
         # m v (beta' + r) = F_yf + F_yr, with the saturating axle forces; the acceleration
         # gets the grip the lateral forces leave (lmrace.core.tyres, friction ellipse).
         shape = p[P_TYRE_SHAPE]
         fy_f, fy_r, a = axle_forces(
-            delta, v, r, beta, a, g * lr, g * lf, h, mu, m, lwb, lf, lr, c_sf, c_sr, g, shape
+            delta, v, r, beta, a, h, mu, m, lwb, lf, lr, c_sf, c_sr, g, shape
         )
         return (
             v * math.cos(yaw + beta),
@@ -347,6 +345,8 @@ def _model(x, sv: float, a: float, p: np.ndarray):
             (lf * fy_f - lr * fy_r) / i_z,
             (fy_f + fy_r) / (m * v) - r,
         )
+    f_f = g * lr - a * h  # axle load terms (load transfer), m^2/s^2
+    f_r = g * lf + a * h
     yaw_acc = (
         -mu * m / (v * i_z * lwb) * (lf**2 * c_sf * f_f + lr**2 * c_sr * f_r) * r
         + mu * m / (i_z * lwb) * (lr * c_sr * f_r - lf * c_sf * f_f) * beta
