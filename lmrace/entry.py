@@ -15,10 +15,8 @@ def main() -> None:
     interrupts.install()
     try:
         from lmrace.cli import main as cli_main
-    except KeyboardInterrupt:
-        _exit_interrupted()
-    except ImportError:  # a signal inside a compiled module's initialisation surfaces so
-        if interrupts.stop_requested():
+    except (KeyboardInterrupt, ImportError) as exc:
+        if interrupts.caused_by_stop(exc):
             _exit_interrupted()
         raise
     cli_main()

@@ -56,6 +56,13 @@ def stop_requested() -> bool:
     return _STOP["requested"]
 
 
+def caused_by_stop(exc: BaseException) -> bool:
+    """Whether ``exc`` is the stop itself: a KeyboardInterrupt, or any exception raised once
+    SIGINT or SIGTERM arrived (a signal inside a compiled module's initialisation surfaces
+    as that module's ImportError, "initialization failed")."""
+    return isinstance(exc, KeyboardInterrupt) or _STOP["requested"]
+
+
 def check_stop() -> None:
     """Raise KeyboardInterrupt if SIGINT or SIGTERM arrived (a checkpoint)."""
     if _STOP["requested"]:

@@ -105,10 +105,8 @@ def main() -> None:
     except KeyboardInterrupt:  # outside a command (while importing, parsing, ...)
         err_console.print("[bold yellow]interrupted[/]", highlight=False)
         code = INTERRUPTED_EXIT
-    except Exception:
-        # A KeyboardInterrupt inside the initialisation of a compiled module surfaces as
-        # that module's ImportError ("initialization failed"): the signal, not a failure.
-        if not interrupts.stop_requested():
+    except Exception as exc:
+        if not interrupts.caused_by_stop(exc):  # e.g. a compiled module's ImportError
             raise
         err_console.print("[bold yellow]interrupted[/]", highlight=False)
         code = INTERRUPTED_EXIT

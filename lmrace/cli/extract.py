@@ -28,7 +28,7 @@ from lmrace.cli.common import (
     user_errors,
 )
 from lmrace.errors import LmraceError
-from lmrace.interrupts import check_stop, stop_requested
+from lmrace.interrupts import caused_by_stop, check_stop
 
 DEFAULT_MAPS = "aut,esp,gbr"
 """The paper's three tracks."""
@@ -214,8 +214,8 @@ def extract(
 
     try:
         result = _study_with_progress(circuits, cfg, step, on_map)
-    except BaseException as exc:  # a signal in a compiled module's import is its ImportError
-        if not (isinstance(exc, KeyboardInterrupt) or stop_requested()):
+    except BaseException as exc:
+        if not caused_by_stop(exc):
             raise
         if "study" in done:
             write_study(done["study"], out_dir, False, sys.argv, status="interrupted")
