@@ -73,6 +73,10 @@ def check_folder(folder: Path) -> int:
 def test_interrupts_keep_the_finished_laps_and_resume_reproduces(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     reference = tmp_path / "reference"
+    # untimed first: after a change to a compiled module it fills numba's cache, and a
+    # timed run that compiles would stretch the random moments past the laps of the others
+    subprocess.run(lmrace(*RACE, "--out", str(tmp_path / "warm-up")), env=env,
+                   capture_output=True)  # fmt: skip
     t0 = time.perf_counter()
     whole = subprocess.run(lmrace(*RACE, "--out", str(reference)), env=env, capture_output=True)
     duration = time.perf_counter() - t0
