@@ -8,7 +8,8 @@ Prints:
   and its CPU time (which a shared machine inflates less);
 * the time of one step of 8 cars with one :class:`BatchSimulator` (1 and 2 worker threads)
   against 8 :class:`Simulator` objects, the cars driven by centreline-pp from 8 starts for
-  400 steps (only the stepping is timed; the median step of each repeat), and the ratio;
+  400 steps (only the stepping is timed; the mean step of each repeat, since the batch
+  draws its noise every 32nd step), and the ratio;
 * the time a fresh ``lmrace race`` process needs to reach its first simulated step (warm
   numba cache).
 
@@ -138,12 +139,12 @@ def batch_gain(circuit, spec, cfg, repeats: int) -> None:
     for b in batches.values():
         batch_seconds(b, circuit, drivers, starts)
     times: dict[object, list[float]] = {"separate": [], **{w: [] for w in batches}}
-    for _ in range(repeats):  # each figure: the median step of a repeat (robust to preemption)
-        times["separate"].append(float(np.median(separate_seconds(circuit, cfg, drivers, starts))))
+    for _ in range(repeats):  # each figure: the mean step of a repeat, noise blocks included
+        times["separate"].append(float(np.mean(separate_seconds(circuit, cfg, drivers, starts))))
         for w, b in batches.items():
-            times[w].append(float(np.median(batch_seconds(b, circuit, drivers, starts))))
+            times[w].append(float(np.mean(batch_seconds(b, circuit, drivers, starts))))
     sep = np.array(times["separate"])
-    print(f"{CARS} cars x {BATCH_STEPS} steps, median step of all cars (planning not timed):")
+    print(f"{CARS} cars x {BATCH_STEPS} steps, mean step of all cars (planning not timed):")
     print(f"  {CARS} Simulators                 {np.median(sep) * 1e6:7.1f} us")
     for w in batches:
         t = np.array(times[w])

@@ -10,7 +10,7 @@ import pytest
 
 from lmrace.core.config import ConfigError, LidarConfig
 from lmrace.core.grid import OccupancyGrid, load_map_yaml
-from lmrace.core.lidar import ScanSimulator, cast_scan, safe_step_field
+from lmrace.core.lidar import ScanSimulator, cast_scan, draw_normals, safe_step_field
 
 WALK_STEP = 1e-3
 """Step of the reference walker (m)."""
@@ -301,3 +301,16 @@ def test_scanners_of_one_grid_share_one_read_only_field(esp) -> None:
     a, b = ScanSimulator(esp, LidarConfig()), ScanSimulator(esp, LidarConfig(num_beams=90))
     assert a._field is b._field and not a._field.flags.writeable
     np.testing.assert_array_equal(a._field, safe_step_field(esp))
+
+
+@pytest.mark.parametrize("bits", [np.random.PCG64, np.random.Philox, np.random.SFC64])
+def test_draw_normals_are_numpys_draws(bits):
+    """The compiled draws are NumPy's standard normals from the same state, tails
+    included (a million draws reach the ziggurat's slow paths), and leave the generator
+    where NumPy's would."""
+    ours, numpys = np.random.Generator(bits(7)), np.random.Generator(bits(7))
+    out = np.empty(1_000_000)
+    draw_normals(ours, out)
+    assert np.array_equal(out, numpys.standard_normal(out.size))
+    assert np.abs(out).max() > 4.0  # the tail was sampled
+    assert ours.random() == numpys.random()

@@ -3,30 +3,30 @@
 For sweeps and training: N cars share the track, the occupancy grid and its clearance
 field, and nothing else; each has its own start, noise stream, state, steering buffer,
 progress and lap. One :meth:`BatchSimulator.step` advances every running car by one planner
-period with two compiled calls (:func:`batch_period`: the dynamics substeps, collision checks,
-lap line and progress of all cars; :func:`batch_scan`: their scans) instead of two per car.
+period and casts its scan in one compiled call (:func:`batch_step`: per car
+:func:`lmrace.core.physics.planner_period`, then :func:`lmrace.core.lidar.draw_normals` from
+its generator and :func:`lmrace.core.lidar.noisy_scan_into`) instead of two calls per car.
 
 Per car the numbers are those of a :class:`lmrace.core.simulator.Simulator` given the same
-start, generator and actions, bit for bit: the kernels are the same functions
-(:func:`lmrace.core.physics.planner_period`, :func:`lmrace.core.lidar.noisy_scan_into`), and
-each car's generator is drawn from exactly as the single car's (``num_beams`` standard
-normals per scan, nothing else).
+start, generator and actions, bit for bit: the kernels are the same functions, and each
+car's generator is drawn from exactly as the single car's (``num_beams`` standard normals
+per scan, nothing else).
 
 A car whose lap ended (complete, crash, timeout) is frozen: later steps skip it until it is
 reset, and its row of a step's scans is NaN. Cars can be reset one by one
 (``reset(starts, rngs, cars=...)``), as a vectorised environment needs.
 
-The scans, nearly all of a step's time, can be spread over ``workers`` threads: one
-compiled call casts every car's scan in a ``prange`` loop on numba's threads, each car with
-its own scratch arrays. The noise is drawn before it, car by car, by NumPy in the calling
-thread (~12 us a car, the serial part of a step). Measured on 2 cores
-(``benchmarks/bench_simulator.py``), these did not pay: Python threads each taking a block
-of cars with its own draws (the first design; they hand the GIL back and forth at every
-call and were slower than one thread), NumPy's draws split over two Python threads,
-numba's own ``Generator`` drawing inside the parallel loop (the same numbers, no faster),
-and the parallel cast on a thread of its own while the calling thread draws (three busy
-threads on two cores: 1.25x against 1.6x).
-Threads change the speed only.
+With ``workers`` > 1 the step's loop over the cars is a ``prange`` on numba's threads, each
+car with its own scratch arrays and its own generator, so nothing of a step but its Python
+bookkeeping is serial. The generators live in a ``numba.typed.List``, passed on its own:
+numba unboxes a ``Generator`` argument at ~7 us a call and a typed list inside a tuple at
+~30 us, where the list alone costs ~1 us (its first use in a process compiles it, ~0.7 s).
+Measured on 2 cores (``benchmarks/bench_simulator.py``), these did not pay: Python threads
+each taking a block of cars (they hand the GIL back and forth at every call), NumPy's draws
+split over two Python threads (the dispatch costs as much as a draw), NumPy's draws in the
+calling thread while the parallel cast runs on a thread of its own (three busy threads on
+two cores), and NumPy's draws made ahead in blocks on Python threads (a step that
+filled the blocks took as long as with serial draws). Threads change the speed only.
 """
 
 from __future__ import annotations
@@ -37,12 +37,13 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numba import njit, prange
+from numba.typed import List as TypedList
 
 from lmrace.core import physics
 from lmrace.core.collision import body_points
 from lmrace.core.config import RunConfig
 from lmrace.core.grid import OccupancyGrid
-from lmrace.core.lidar import WORK_ROWS, ScanSimulator, noisy_scan_into
+from lmrace.core.lidar import WORK_ROWS, ScanSimulator, draw_normals, noisy_scan_into
 from lmrace.core.physics import (
     A_COVERED,
     A_LAP_TIME,
@@ -80,10 +81,13 @@ STATUS_NAMES = ("running", "complete", "crash", "timeout", "idle")
 """The values of :attr:`BatchStep.status`: those of ``Simulator.step``, and "idle" for a car
 never reset."""
 _RUNNING, _COMPLETE, _CRASH, _TIMEOUT, _IDLE = range(len(STATUS_NAMES))
+_NO_NOISE = np.random.default_rng(0)
+"""The generator slot of a noise-free car (never drawn from: its ``noisy`` flag is off)."""
 
 
 @njit(cache=True, nogil=True)
-def batch_period(
+def _period_car(
+    i: int,
     actions: np.ndarray,
     status: np.ndarray,
     steps: np.ndarray,
@@ -91,23 +95,107 @@ def batch_period(
     last: np.ndarray,
     times: np.ndarray,
     lost: np.ndarray,
-    states: np.ndarray,
-    steer_bufs: np.ndarray,
-    buf_heads: np.ndarray,
-    vehicle_params: np.ndarray,
-    body_points: np.ndarray,
-    occupied: np.ndarray,
-    tracker_points: np.ndarray,
-    tracker_arc: np.ndarray,
-    tracker_indices: np.ndarray,
-    config: np.ndarray,
-    int_config: np.ndarray,
-    lines: np.ndarray,
-    laps: np.ndarray,
-    counters: np.ndarray,
+    cars: tuple,
+    shared: tuple,
 ) -> None:
-    """One planner period of every running car: :func:`lmrace.core.physics.planner_period`
-    and the lap's end as :meth:`lmrace.core.simulator.Simulator.step` decides it.
+    """Car ``i``'s planner period in :func:`batch_step`."""
+    states, steer_bufs, buf_heads, tracker_indices, lines, laps, counters = cars
+    vehicle_params, body, occupied, tracker_points, tracker_arc, config, int_config = shared
+    lost[i] = False
+    if status[i] == _RUNNING:
+        steps[i] += 1
+        code = planner_period(
+            actions[i, 0], actions[i, 1], states[i], steer_bufs[i], buf_heads[i],
+            vehicle_params, body, occupied, tracker_points, tracker_arc, tracker_indices[i],
+            config, int_config, lines[i], laps[i], counters[i],
+        )  # fmt: skip
+        last[i, 0] = actions[i, 0]
+        last[i, 1] = actions[i, 1]
+        lost[i] = code != CRASH and counters[i, N_PENDING] == 1
+        if code == CRASH:
+            status[i] = _CRASH
+        elif code == COMPLETE:
+            status[i] = _COMPLETE
+        elif steps[i] >= max_steps:
+            status[i] = _TIMEOUT
+            laps[i, A_LAP_TIME] = counters[i, N_DYN] * config[C_DT]
+    times[i] = counters[i, N_DYN] * config[C_DT]
+
+
+@njit(cache=True, nogil=True)
+def _scan_car(
+    i: int,
+    scanning: bool,
+    states: np.ndarray,
+    scanner: tuple,
+    rngs: TypedList,
+    noise: tuple,
+    out: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
+) -> None:
+    """Car ``i``'s scan into ``out[i]`` when ``scanning`` (else a NaN row), with its
+    generator's next normals when it is noisy."""
+    if not scanning:
+        out[i, :] = np.nan
+        return
+    cos_beams, sin_beams, field, resolution, origin_x, origin_y, max_range, noise_std = scanner
+    noisy, normals = noise
+    row = np.empty(0)
+    if noisy[i]:
+        row = normals[i]
+        draw_normals(rngs[np.int64(i)], row)  # a prange index is unsigned
+    noisy_scan_into(
+        states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
+        resolution, origin_x, origin_y, max_range, row, noise_std, out[i], works[i],
+        actives[i],
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _step_car(
+    i: int,
+    actions: np.ndarray,
+    status: np.ndarray,
+    steps: np.ndarray,
+    max_steps: int,
+    last: np.ndarray,
+    times: np.ndarray,
+    lost: np.ndarray,
+    cars: tuple,
+    shared: tuple,
+    scanner: tuple,
+    rngs: TypedList,
+    noise: tuple,
+    out: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
+) -> None:
+    """Car ``i`` of :func:`batch_step`: its period, then its scan if it still runs."""
+    _period_car(i, actions, status, steps, max_steps, last, times, lost, cars, shared)
+    _scan_car(i, status[i] == _RUNNING, cars[0], scanner, rngs, noise, out, works, actives)
+
+
+@njit(cache=True, nogil=True)
+def batch_step(
+    actions: np.ndarray,
+    status: np.ndarray,
+    steps: np.ndarray,
+    max_steps: int,
+    last: np.ndarray,
+    times: np.ndarray,
+    lost: np.ndarray,
+    cars: tuple,
+    shared: tuple,
+    scanner: tuple,
+    rngs: TypedList,
+    noise: tuple,
+    out: np.ndarray,
+    works: np.ndarray,
+    actives: np.ndarray,
+) -> None:
+    """One planner period and scan of every running car, as
+    :meth:`lmrace.core.simulator.Simulator.step` does them for one.
 
     Args:
         actions: (N, 2) steer (rad), speed (m/s) per car.
@@ -119,92 +207,67 @@ def batch_period(
         times: (N,) receives t = n_dyn * dt of every car (s).
         lost: (N,) bool, receives which stepped cars left their tracker's window (their
             progress is left to the caller, as ``Simulator.step`` does).
-        states, steer_bufs, buf_heads, tracker_indices, lines, laps, counters: per car,
-            row i as ``planner_period`` takes them, updated in place.
-        vehicle_params, body_points, occupied, tracker_points, tracker_arc, config,
-            int_config: shared by all cars.
+        cars: per car, row i as ``planner_period`` takes them, updated in place: (states,
+            steer_bufs, buf_heads, tracker_indices, lines, laps, counters).
+        shared: shared by all cars: (vehicle_params, body_points, occupied, tracker_points,
+            tracker_arc, config, int_config).
+        scanner: the scanner's constants (:attr:`lmrace.core.lidar.ScanSimulator.kernel_args`).
+        rngs: a typed list of the N cars' generators (``numba.typed.List``: inside a
+            tuple it would cost ~30 us a call to unbox).
+        noise: (noisy, (N,) bool: the cars whose scans draw from theirs; normals, (N, B)
+            scratch for the draws).
+        out: (N, B) receives the scans of the cars still running, NaN rows for the others.
+        works, actives: per car scratch of :func:`lmrace.core.lidar.noisy_scan_into`.
     """
-    dt = config[C_DT]
     for i in range(actions.shape[0]):
-        lost[i] = False
-        if status[i] == _RUNNING:
-            steps[i] += 1
-            code = planner_period(
-                actions[i, 0], actions[i, 1], states[i], steer_bufs[i], buf_heads[i],
-                vehicle_params, body_points, occupied, tracker_points, tracker_arc,
-                tracker_indices[i], config, int_config, lines[i], laps[i], counters[i],
-            )  # fmt: skip
-            last[i, 0] = actions[i, 0]
-            last[i, 1] = actions[i, 1]
-            lost[i] = code != CRASH and counters[i, N_PENDING] == 1
-            if code == CRASH:
-                status[i] = _CRASH
-            elif code == COMPLETE:
-                status[i] = _COMPLETE
-            elif steps[i] >= max_steps:
-                status[i] = _TIMEOUT
-                laps[i, A_LAP_TIME] = counters[i, N_DYN] * dt
-        times[i] = counters[i, N_DYN] * dt
+        _step_car(
+            i, actions, status, steps, max_steps, last, times, lost, cars, shared, scanner,
+            rngs, noise, out, works, actives,
+        )  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
-def _scan_car(
-    i: int,
-    scanning: np.ndarray,
-    noisy: np.ndarray,
-    states: np.ndarray,
+@njit(cache=True, nogil=True, parallel=True)
+def batch_step_parallel(
+    actions: np.ndarray,
+    status: np.ndarray,
+    steps: np.ndarray,
+    max_steps: int,
+    last: np.ndarray,
+    times: np.ndarray,
+    lost: np.ndarray,
+    cars: tuple,
+    shared: tuple,
     scanner: tuple,
-    normals: np.ndarray,
+    rngs: TypedList,
+    noise: tuple,
     out: np.ndarray,
     works: np.ndarray,
     actives: np.ndarray,
 ) -> None:
-    """Car ``i`` of :func:`batch_scan`."""
-    if not scanning[i]:
-        out[i, :] = np.nan
-        return
-    cos_beams, sin_beams, field, resolution, origin_x, origin_y, max_range, noise_std = scanner
-    noisy_scan_into(
-        states[i, S_X], states[i, S_Y], states[i, S_YAW], cos_beams, sin_beams, field,
-        resolution, origin_x, origin_y, max_range,
-        normals[i] if noisy[i] else np.empty(0), noise_std, out[i], works[i], actives[i],
-    )  # fmt: skip
+    """:func:`batch_step` with the cars spread over numba's threads
+    (``numba.set_num_threads``)."""
+    for i in prange(actions.shape[0]):
+        _step_car(
+            i, actions, status, steps, max_steps, last, times, lost, cars, shared, scanner,
+            rngs, noise, out, works, actives,
+        )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def batch_scan(
     scanning: np.ndarray,
-    noisy: np.ndarray,
     states: np.ndarray,
     scanner: tuple,
-    normals: np.ndarray,
+    rngs: TypedList,
+    noise: tuple,
     out: np.ndarray,
     works: np.ndarray,
     actives: np.ndarray,
 ) -> None:
-    """:func:`lmrace.core.lidar.noisy_scan_into` from the pose of every car ``i`` with
-    ``scanning[i]`` into ``out[i]`` (with ``normals[i]`` when ``noisy[i]``), with car i's
-    scratch ``works[i]``, ``actives[i]``; NaN rows for the others. ``scanner``: the
-    scanner's constants (:attr:`lmrace.core.lidar.ScanSimulator.kernel_args`)."""
+    """The scans of the cars with ``scanning[i]`` into ``out[i]``, NaN rows for the others
+    (arguments as :func:`batch_step`): the first scans after a reset."""
     for i in range(states.shape[0]):
-        _scan_car(i, scanning, noisy, states, scanner, normals, out, works, actives)
-
-
-@njit(cache=True, nogil=True, parallel=True)
-def batch_scan_parallel(
-    scanning: np.ndarray,
-    noisy: np.ndarray,
-    states: np.ndarray,
-    scanner: tuple,
-    normals: np.ndarray,
-    out: np.ndarray,
-    works: np.ndarray,
-    actives: np.ndarray,
-) -> None:
-    """:func:`batch_scan` with the cars spread over numba's threads
-    (``numba.set_num_threads``)."""
-    for i in prange(states.shape[0]):
-        _scan_car(i, scanning, noisy, states, scanner, normals, out, works, actives)
+        _scan_car(i, scanning[i], states, scanner, rngs, noise, out, works, actives)
 
 
 @dataclass(frozen=True)
@@ -271,7 +334,7 @@ class BatchSimulator:
         track, grid, config: as :class:`lmrace.core.simulator.Simulator`, shared by the cars.
         n: number of cars (>= 1).
         timers: "sim_step" per batch step (all cars together).
-        workers: numba threads the scans are spread over (1: all in the calling thread;
+        workers: numba threads the cars are spread over (1: all in the calling thread;
             at most ``numba.config.NUMBA_NUM_THREADS``, the machine's cores).
     """
 
@@ -308,8 +371,11 @@ class BatchSimulator:
         self._status = np.full(n, _IDLE, dtype=np.int64)
         self._k = np.zeros(n, dtype=np.int64)
         self._last = np.zeros((n, 2))  # the commands of the previous step
-        self._rngs: list[np.random.Generator | None] = [None] * n
-        self._normals = np.empty((n, beams))
+        # Each car's generator (a placeholder, never drawn from, for a noise-free car),
+        # typed for the compiled loop.
+        self._rngs = TypedList([_NO_NOISE] * n)
+        self._noisy = np.zeros(n, dtype=bool)
+        self._noise = (self._noisy, np.empty((n, beams)))
         self.workers = min(workers, numba.config.NUMBA_NUM_THREADS)
         self._works = np.empty((n, WORK_ROWS, beams))
         self._actives = np.empty((n, beams), dtype=np.uint64)
@@ -321,8 +387,14 @@ class BatchSimulator:
             length=length, lost_distance=TRACKER_LOST_DISTANCE,
         )  # fmt: skip
         body = body_points(veh.length, veh.width, sim.edge_points)
-        self._shared_car = (params_array(veh), body, grid.occupied, points, arc)
-        self._shared_track = (constants.config, constants.int_config)
+        self._cars = (
+            self._states, self._bufs, self._heads, self._tracker_indices, self._lines,
+            self._laps, self._counters,
+        )  # fmt: skip
+        self._shared = (
+            params_array(veh), body, grid.occupied, points, arc, constants.config,
+            constants.int_config,
+        )  # fmt: skip
         self._scan_constants = self.scanner.kernel_args
 
     # ------------------------------------------------------------------ environment API
@@ -361,10 +433,12 @@ class BatchSimulator:
             self._status[i] = _RUNNING
             self._k[i] = 0
             self._last[i] = 0.0
-            self._rngs[i] = rng
+            self._rngs[i] = _NO_NOISE if rng is None else rng
+            self._noisy[i] = rng is not None
             scanning[i] = True
         scans = np.empty((self.n, self.scanner.num_beams))
-        self._scan(scanning, scans)
+        batch_scan(scanning, self._states, self._scan_constants, self._rngs, self._noise,
+                   scans, self._works, self._actives)  # fmt: skip
         scans.setflags(write=False)
         return self._observation(scans)
 
@@ -377,17 +451,19 @@ class BatchSimulator:
         t_step = self.timers.start()
         times = np.empty(self.n)
         scans = np.empty((self.n, self.scanner.num_beams))
-        running = self._status == _RUNNING
-        batch_period(
+        kernel = batch_step
+        if self.workers > 1:
+            numba.set_num_threads(self.workers)
+            kernel = batch_step_parallel
+        kernel(
             actions, self._status, self._k, self.max_steps, self._last, times, self._lost,
-            self._states, self._bufs, self._heads, *self._shared_car, self._tracker_indices,
-            *self._shared_track, self._lines, self._laps, self._counters,
+            self._cars, self._shared, self._scan_constants, self._rngs, self._noise, scans,
+            self._works, self._actives,
         )  # fmt: skip
         for i in np.flatnonzero(self._lost):  # cars that left their tracker's window
             state = self._states[i]
             s_now = self.trackers[i].relocate(float(state[S_X]), float(state[S_Y]))
             advance_covered(self._laps[i], s_now, self.track.length)
-        self._scan(running & (self._status == _RUNNING), scans)
         scans.setflags(write=False)
         self.timers.stop("sim_step", t_step)
         return BatchStep(
@@ -404,24 +480,6 @@ class BatchSimulator:
     def running(self) -> np.ndarray:
         """(N,) bool: the cars whose lap is still running."""
         return self._status == _RUNNING
-
-    # ------------------------------------------------------------------ scans
-    def _scan(self, scanning: np.ndarray, scans: np.ndarray) -> None:
-        """The scans of the cars flagged in ``scanning`` into their rows of ``scans`` (NaN
-        rows for the others): each noisy car's normals drawn from its generator, then one
-        compiled call on ``workers`` threads."""
-        noisy = np.zeros(self.n, dtype=bool)
-        for i in np.flatnonzero(scanning):
-            rng = self._rngs[i]
-            if rng is not None:
-                rng.standard_normal(out=self._normals[i])
-                noisy[i] = True
-        kernel = batch_scan
-        if self.workers > 1:
-            numba.set_num_threads(self.workers)
-            kernel = batch_scan_parallel
-        kernel(scanning, noisy, self._states, self._scan_constants, self._normals, scans,
-               self._works, self._actives)  # fmt: skip
 
     def _observation(self, scans: np.ndarray) -> BatchObservation:
         return BatchObservation(

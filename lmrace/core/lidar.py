@@ -335,6 +335,21 @@ def cast_poses(
         )  # fmt: skip
 
 
+@njit(cache=True, nogil=True)
+def draw_normals(rng: np.random.Generator, out: np.ndarray) -> None:
+    """Fill ``out`` (n,) with standard normals from ``rng``, in order.
+
+    numba's compiled ``Generator.standard_normal`` (the ziggurat of NumPy's, on the same
+    bit generator): the numbers ``rng.standard_normal(out=out)`` gives from the same state,
+    leaving the generator in the same state, at about a third of NumPy's cost for a scan's
+    1080 draws, and on any thread. Called from Python it is no faster: numba unboxes a
+    ``Generator`` argument at every call (~7 us), which compiled callers holding the
+    generators in a typed list (:mod:`lmrace.core.batch`) do not pay.
+    """
+    for i in range(out.shape[0]):
+        out[i] = rng.standard_normal()
+
+
 @njit(cache=True)
 def noisy_scan_into(
     x: float,
