@@ -31,6 +31,7 @@ planners:
     steer_cap_accel: 11.772   # sqrt(f g L / tan|delta|) with f = 1.2 (ART)
     speed_preview: 0.0        # the speed command read at the car
     join_distance: 0.0        # steer straight onto the raceline from the start
+    wall_margin: null         # the nominal corridor, however close it runs to a wall
     pf:                       # his particle filter (with planner.localisation=pf)
       beam_angles: author       # beams 24 j modelled at -2.35 + j 4.7/44 rad (0.10 rad off)
       turn_rate: steering       # yaw rate v tan(delta) / L from the commanded steering

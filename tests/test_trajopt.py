@@ -9,6 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from lmrace.core.grid import OccupancyGrid
+from lmrace.core.lidar import free_widths
 from lmrace.core.mincurv.spline import _layout
 from lmrace.core.track import Track
 from lmrace.core.trajopt import (
@@ -535,3 +537,47 @@ def test_daqp_interrupt_is_not_a_qp_failure(monkeypatch) -> None:
     widths = np.full((pts.shape[0], 2), HALF_WIDTH)
     with pytest.raises(KeyboardInterrupt):
         MinCurvSolver(replace(LOCAL, backend="daqp")).solve(pts, widths, pin_start=True)
+
+
+# --------------------------------------------------------------------------- walls of the map
+
+MAP_RES = 0.02
+"""Cell size of the test maps (m)."""
+
+
+def ellipse_walls(half_free: float) -> OccupancyGrid:
+    """A grid around :func:`ellipse_track` whose walls are ``half_free`` from its centre line
+    on both sides (less than the file's HALF_WIDTH), from the distance to a dense ellipse."""
+    xs = np.arange(-14.0, 14.0, MAP_RES) + MAP_RES / 2
+    ys = np.arange(-9.0, 9.0, MAP_RES) + MAP_RES / 2
+    gx, gy = np.meshgrid(xs, ys)
+    th = np.linspace(0.0, 2 * np.pi, 4000, endpoint=False)
+    dense = np.c_[12.0 * np.cos(th), 7.0 * np.sin(th)]
+    from scipy.spatial import cKDTree
+
+    distance, _ = cKDTree(dense).query(np.c_[gx.ravel(), gy.ravel()])
+    occupied = (distance > half_free).reshape(gx.shape)
+    return OccupancyGrid(occupied, MAP_RES, (-14.0, -9.0))
+
+
+def test_free_widths_measure_the_walls() -> None:
+    track = ellipse_track()
+    free = free_widths(ellipse_walls(0.6), track.points, track.normals)
+    assert free.shape == (track.points.shape[0], 2)
+    assert np.allclose(free, 0.6, atol=2 * MAP_RES)
+
+
+def test_raceline_keeps_its_margin_from_the_walls_of_the_map() -> None:
+    """The file says 0.9 m each side, the map has 0.6 m: with the grid the raceline keeps
+    wall_margin from the walls (measured along its own normals), without it it does not."""
+    track, grid = ellipse_track(), ellipse_walls(0.6)
+    margin = 0.45
+    prm = RacelineParams(half_width=None, wall_margin=margin)
+    cut = compute_raceline(track, prm, grid)
+    blind = compute_raceline(track, prm)
+    room = free_widths(grid, cut.points, cut.path.normals).min()
+    assert room >= margin - 2 * MAP_RES
+    assert free_widths(grid, blind.points, blind.path.normals).min() < margin - 0.1
+    assert cut.lap_time > blind.lap_time  # less room, a slower line
+    off = compute_raceline(track, replace(prm, wall_margin=None), grid)
+    assert np.array_equal(off.points, blind.points)

@@ -78,7 +78,7 @@ def raceline(
     out_dir = out or default_results_dir("raceline", circuit.name)
     prepare_folder(out_dir, folder_mode(force, False), "", 0)
     try:
-        line = compute_raceline(circuit.track, params)
+        line = compute_raceline(circuit.track, params, circuit.grid)
     except TrajoptError as exc:
         raise RacelineFailedError(f"no raceline on '{circuit.name}': {exc}") from None
     stem = "".join(c if c.isalnum() else "_" for c in circuit.name)

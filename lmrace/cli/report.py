@@ -314,7 +314,8 @@ def frontier(
     mus = road_mu or [0.7]
     for mu in mus:
         for m in names:
-            limits[(m, mu)] = physical_limit(load(m, folders).track, mu)
+            circuit = load(m, folders)
+            limits[(m, mu)] = physical_limit(circuit.track, mu, grid=circuit.grid)
     out_dir = out or default_results_dir("frontier")
     plan = []
     for mu in mus:

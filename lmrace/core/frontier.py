@@ -159,14 +159,15 @@ def best_settings(
     return best
 
 
-def physical_limit(track, road_mu: float, vehicle=None) -> float:
+def physical_limit(track, road_mu: float, vehicle=None, grid=None) -> float:
     """The flying-lap time of the track's minimum-curvature raceline planned at the road's
     friction: tyre limits a_x = a_y = g at mu = 1, scaled by ``road_mu``; the motor's a_max;
-    the planners' speed cap (v_max 8 m/s), so it bounds what they can do (s)."""
+    the planners' speed cap (v_max 8 m/s), so it bounds what they can do (s). ``grid``: the
+    track's map, whose walls the raceline keeps its margin from, as the global planner's."""
     from lmrace.core.config import VehicleParams
     from lmrace.core.speed import SpeedParams
     from lmrace.core.trajopt import RacelineParams, compute_raceline
 
     car = vehicle or VehicleParams()
     speed = SpeedParams(mu=road_mu, ax_max=car.g, ay_max=car.g, a_machine=car.a_max)
-    return compute_raceline(track, RacelineParams(speed=speed)).lap_time_closed
+    return compute_raceline(track, RacelineParams(speed=speed), grid).lap_time_closed

@@ -67,6 +67,9 @@ _W_T, _W_S, _W_DU, _W_DV, _W_IDU, _W_IDV, _W_LIMIT, _W_MISS = range(WORK_ROWS)
 (du, dv) and its inverses, where the march stops (min of map exit and cap, m), and the
 range reported if no wall is met before it (m)."""
 
+FREE_WIDTH_RANGE = 30.0
+"""Longest free width :func:`free_widths` measures (m): beyond any track's half-width."""
+
 
 def safe_step_field(grid: OccupancyGrid) -> np.ndarray:
     """Per-cell clearance (m): safe ray advance from any point of the cell, float32.
@@ -333,6 +336,33 @@ def cast_poses(
             poses[p, 0], poses[p, 1], yaw, cos_beams, sin_beams, field,
             resolution, origin_x, origin_y, max_range, out[p], work, active,
         )  # fmt: skip
+
+
+def free_widths(grid: OccupancyGrid, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Free space on each side of a line of points, measured on the map.
+
+    Args:
+        grid: the map (unknown cells count as walls).
+        points: (n, 2) points (m, map frame).
+        normals: (n, 2) unit left normals at the points.
+
+    Returns:
+        (n, 2) [right, left]: the distance (m) from each point along -normal and +normal
+        to the first occupied cell (:func:`cast_poses`, capped at :data:`FREE_WIDTH_RANGE`).
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    left = np.arctan2(normals[:, 1], normals[:, 0])
+    poses = np.vstack([
+        np.column_stack([points, left - np.pi]),
+        np.column_stack([points, left]),
+    ])  # fmt: skip
+    out = np.empty((poses.shape[0], 1))
+    cast_poses(
+        poses, np.ones(1), np.zeros(1), step_field(grid), float(grid.resolution),
+        float(grid.origin[0]), float(grid.origin[1]), FREE_WIDTH_RANGE, out,
+    )  # fmt: skip
+    n = points.shape[0]
+    return np.column_stack([out[:n, 0], out[n:, 0]])
 
 
 @njit(cache=True, nogil=True)

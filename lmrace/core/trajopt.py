@@ -28,7 +28,10 @@ planner (:func:`compute_raceline`), in the project's terms:
 3. **Corridor.** ``half_width`` (default 1.0 m, the author's *nominal* corridor around the
    raw line; the files say 0.90–0.95 m) or, with ``half_width=None``, the file widths;
    shrunk by ``vehicle_width``/2 (1.1/2 m, the author's safety exclusion; the car itself is
-   0.31 m wide).
+   0.31 m wide). Given the map's grid, each half-width is first cut to the free space
+   measured along the raw line's normals less ``wall_margin`` (0.35 m) plus that
+   exclusion, so the raceline keeps ``wall_margin`` from the walls the car can hit even
+   where the nominal or file widths claim more room than the map has (Montreal).
 4. **Raceline.** One closed minimum-curvature QP (``kappa_bound`` 1.0, consistent cost by
    default; ``iterations`` > 1 re-linearises), solved by Clarabel on the sparse
    formulation.
@@ -48,6 +51,8 @@ from typing import Literal
 
 import numpy as np
 
+from lmrace.core.grid import OccupancyGrid
+from lmrace.core.lidar import free_widths
 from lmrace.core.mincurv import (
     CrossedNormalsError,
     InfeasibleError,
@@ -109,6 +114,14 @@ class RacelineParams:
     """Nominal half-width around the raw centre line (author: 1.0 m); None: file widths (m)."""
     vehicle_width: float = 1.1
     """Corridor exclusion, half on each side (author's vehicle_width 1.1 m)."""
+    wall_margin: float | None = 0.35
+    """With the map's grid, the raceline keeps at least this distance from its walls (m):
+    the half-widths are cut to the free space measured along the normals
+    (:func:`lmrace.core.lidar.free_widths`) less ``wall_margin`` plus the exclusion
+    ``vehicle_width`` / 2. A track file or the nominal ``half_width`` can claim more room
+    than the map has (Montreal: 1.1 m in the file, 0.66 m free on each side of the centre
+    line; the nominal 1.0 m put the raceline 0.21 m from a wall, and the car crashed
+    there). None: the nominal or file widths alone (the author's)."""
     kappa_bound: float | None = 1.0
     """Curvature bound of the raceline QP (author: 1.0, hard-coded) (1/m)."""
     mincurv: MinCurvParams = field(default_factory=MinCurvParams)
@@ -304,13 +317,17 @@ def _shifted_widths(widths: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     return np.column_stack([widths[:, 0] + alpha, widths[:, 1] - alpha])
 
 
-def compute_raceline(track: Track, params: RacelineParams | None = None) -> Raceline:
+def compute_raceline(
+    track: Track, params: RacelineParams | None = None, grid: OccupancyGrid | None = None
+) -> Raceline:
     """The offline raceline of a closed track (see the module docstring for the steps).
 
     Args:
         track: the track (its centre line and widths).
         params: pipeline parameters; the defaults are the author's global settings with the
             project's consistent cost.
+        grid: the track's map; with ``params.wall_margin`` the corridor is cut to the free
+            space measured on it (None: the widths alone).
 
     Returns:
         The raceline with its speed profile and the QP diagnostics.
@@ -321,6 +338,9 @@ def compute_raceline(track: Track, params: RacelineParams | None = None) -> Race
     prm = params or RacelineParams()
     ref = track.resample(prm.spacing)
     widths = ref.widths if prm.half_width is None else np.full_like(ref.widths, prm.half_width)
+    if grid is not None and prm.wall_margin is not None:
+        room = free_widths(grid, ref.points, ref.normals) - prm.wall_margin
+        widths = np.minimum(widths, np.maximum(room, 0.0) + 0.5 * prm.vehicle_width)
     smoothing = None
     if prm.smoothing == "mincurv":
         band = np.full_like(widths, prm.smoothing_band)

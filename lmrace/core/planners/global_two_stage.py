@@ -46,6 +46,7 @@ import numpy as np
 
 from lmrace.core.config import PlannerConfig
 from lmrace.core.control import PurePursuit, PurePursuitParams
+from lmrace.core.grid import OccupancyGrid
 from lmrace.core.paths import user_cache_dir
 from lmrace.core.planners.base import Action, MapObservation, PlannerContext, PlannerSpec
 from lmrace.core.planners.pose import (
@@ -68,8 +69,10 @@ from lmrace.core.trajopt import (
     speed_profile,
 )
 
-RACELINE_VERSION = 1
+RACELINE_VERSION = 2
 """Bumped whenever the raceline pipeline changes its output: old cache files are ignored."""
+MAX_WALL_MARGIN = 2.0
+"""Largest sensible ``wall_margin`` (m): more than any track's half-width."""
 CACHE_SUBDIR = "racelines"
 """Folder of the raceline cache inside the user cache folder."""
 
@@ -86,6 +89,9 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
     """Corridor exclusion, half on each side (author's vehicle_width) (m)."""
     half_width: float | None = 1.0
     """Nominal corridor half-width around the raw centre line (author); None: file widths (m)."""
+    wall_margin: float | None = RacelineParams.wall_margin
+    """Least distance of the raceline from the map's walls (m; None: widths alone, the
+    author's); see :attr:`lmrace.core.trajopt.RacelineParams.wall_margin`."""
     kappa_bound: float | None = 1.0
     """Curvature bound of the raceline QP (1/m)."""
     spacing: float = 0.2
@@ -134,6 +140,8 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
         problems = self.check_limits() + self.check_localisation()
         if self.lookahead_const <= 0 or self.wheelbase <= 0:
             problems.append("lookahead_const and wheelbase must be > 0")
+        if self.wall_margin is not None and not 0.0 <= self.wall_margin <= MAX_WALL_MARGIN:
+            problems.append(f"wall_margin must be in [0, {MAX_WALL_MARGIN}] m or null")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -145,6 +153,7 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
             smoothing_band=self.smoothing_band,
             half_width=self.half_width,
             vehicle_width=self.vehicle_width,
+            wall_margin=self.wall_margin,
             kappa_bound=self.kappa_bound,
             mincurv=MinCurvParams(cost_form=self.cost_form, iterations=self.iterations),
             curvature=self.curvature,
@@ -165,19 +174,27 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
         )
 
 
-def raceline_key(track: Track, params: RacelineParams) -> str:
-    """SHA-256 (hex) of the track's points and widths, the parameters and the version."""
+def raceline_key(
+    track: Track, params: RacelineParams, grid: OccupancyGrid | None = None
+) -> str:
+    """SHA-256 (hex) of the track's points and widths, the parameters, the version and,
+    when the corridor is cut to it, the grid (its cells, resolution and origin)."""
     digest = hashlib.sha256()
     digest.update(f"lmrace-raceline-v{RACELINE_VERSION}".encode())
     digest.update(np.ascontiguousarray(track.points, dtype="<f8").tobytes())
     digest.update(np.ascontiguousarray(track.widths, dtype="<f8").tobytes())
     digest.update(json.dumps(asdict(params), sort_keys=True).encode())
+    if grid is not None and params.wall_margin is not None:
+        digest.update(np.packbits(grid.occupied).tobytes())
+        digest.update(np.array([grid.resolution, *grid.origin], dtype="<f8").tobytes())
     return digest.hexdigest()
 
 
-def _cache_file(cache_dir: Path, track: Track, params: RacelineParams) -> Path:
+def _cache_file(
+    cache_dir: Path, track: Track, params: RacelineParams, grid: OccupancyGrid | None
+) -> Path:
     safe = "".join(c if c.isalnum() else "_" for c in (track.name or "track"))
-    return cache_dir / f"{safe}_{raceline_key(track, params)[:20]}.npz"
+    return cache_dir / f"{safe}_{raceline_key(track, params, grid)[:20]}.npz"
 
 
 def _centreline_fallback(track: Track, params: RacelineParams) -> Raceline:
@@ -207,7 +224,10 @@ def _centreline_fallback(track: Track, params: RacelineParams) -> Raceline:
 
 
 def load_or_compute_raceline(
-    track: Track, params: RacelineParams, cache_dir: Path | None
+    track: Track,
+    params: RacelineParams,
+    cache_dir: Path | None,
+    grid: OccupancyGrid | None = None,
 ) -> tuple[Raceline, bool, bool]:
     """The raceline of ``track``, from the cache when possible.
 
@@ -215,12 +235,13 @@ def load_or_compute_raceline(
         track: the track.
         params: the pipeline parameters.
         cache_dir: cache folder, or None for no caching.
+        grid: the track's map, to which the corridor is cut (``params.wall_margin``).
 
     Returns:
         (raceline, from_cache, fallback): ``fallback`` when the QP failed and the centre
         line is used instead (not cached).
     """
-    target = _cache_file(cache_dir, track, params) if cache_dir is not None else None
+    target = _cache_file(cache_dir, track, params, grid) if cache_dir is not None else None
     if target is not None and target.is_file():
         try:
             with np.load(target) as data:
@@ -228,7 +249,7 @@ def load_or_compute_raceline(
         except (OSError, KeyError, ValueError):
             pass  # unreadable or from another version: recompute and overwrite
     try:
-        raceline = compute_raceline(track, params)
+        raceline = compute_raceline(track, params, grid)
     except TrajoptError:
         return _centreline_fallback(track, params), False, True
     if target is not None:
@@ -255,14 +276,17 @@ class GlobalTwoStage:
         timers: Timers = NULL_TIMERS,
         cache_dir: Path | None = None,
         localiser: PoseSource | None = None,
+        grid: OccupancyGrid | None = None,
     ) -> None:
+        """``grid``: the track's map, which the raceline keeps ``wall_margin`` from (None:
+        the widths alone)."""
         self.config = config
         self.track = track
         self.timers = timers
         self.localiser: PoseSource = TruePose() if localiser is None else localiser
         with timers.section("raceline"):
             raceline, cached, fallback = load_or_compute_raceline(
-                track, config.raceline_params(), cache_dir
+                track, config.raceline_params(), cache_dir, grid
             )
         self.raceline = raceline
         self.from_cache = cached
@@ -333,7 +357,9 @@ def _factory(ctx: PlannerContext) -> GlobalTwoStage:
     cfg: GlobalTwoStageConfig = ctx.config.planner  # type: ignore[assignment]
     cache = Path(cfg.cache_dir).expanduser() if cfg.cache_dir else user_cache_dir(CACHE_SUBDIR)
     localiser = make_pose_source(cfg, ctx)
-    return GlobalTwoStage(cfg, ctx.track, ctx.timers, cache_dir=cache, localiser=localiser)
+    return GlobalTwoStage(
+        cfg, ctx.track, ctx.timers, cache_dir=cache, localiser=localiser, grid=ctx.grid
+    )
 
 
 SPEC = PlannerSpec(
