@@ -88,7 +88,8 @@ def test_each_car_is_a_simulator_bit_for_bit(circuit, workers):
 def test_a_car_can_be_reset_alone_and_idle_cars_do_not_move(circuit):
     batch = BatchSimulator(circuit.track, circuit.grid, RunConfig(), 3)
     assert list(batch.step(np.zeros((3, 2))).status) == ["idle"] * 3
-    batch.reset([5.0], [np.random.default_rng(1)], cars=[1])
+    own = np.random.default_rng(1)
+    batch.reset([5.0], [own], cars=[1])
     for _ in range(10):
         step = batch.step(np.tile([0.0, 3.0], (3, 1)))
     assert list(step.status) == ["idle", "running", "idle"]
@@ -98,3 +99,9 @@ def test_a_car_can_be_reset_alone_and_idle_cars_do_not_move(circuit):
         batch.step(np.zeros((2, 2)))
     with pytest.raises(ValueError):
         batch.reset([0.0, 1.0], [None])
+    shared = np.random.default_rng(2)
+    with pytest.raises(ValueError, match="share a generator"):
+        batch.reset([0.0, 1.0], [shared, shared], cars=[0, 2])
+    with pytest.raises(ValueError, match="cars 1 and 0"):  # car 1 still holds its own
+        batch.reset([0.0], [own], cars=[0])
+    batch.reset([0.0], [own], cars=[1])  # a car may keep its generator

@@ -374,6 +374,7 @@ class BatchSimulator:
         # Each car's generator (a placeholder, never drawn from, for a noise-free car),
         # typed for the compiled loop.
         self._rngs = TypedList([_NO_NOISE] * n)
+        self._generators: list[np.random.Generator | None] = [None] * n  # as given
         self._noisy = np.zeros(n, dtype=bool)
         self._noise = (self._noisy, np.empty((n, beams)))
         self.workers = min(workers, numba.config.NUMBA_NUM_THREADS)
@@ -408,7 +409,8 @@ class BatchSimulator:
 
         Args:
             starts: one start arc length per car reset (m).
-            rngs: one scan-noise generator (or None: noise-free) per car reset.
+            rngs: one scan-noise generator (or None: noise-free) per car reset; no two cars
+                may hold the same one (ValueError).
             cars: the cars to reset (default all, in order); the others go on.
 
         Returns:
@@ -418,6 +420,14 @@ class BatchSimulator:
         cars = np.arange(self.n) if cars is None else np.asarray(cars, dtype=np.int64)
         if not len(starts) == len(rngs) == len(cars):
             raise ValueError("reset needs one start and one generator per car")
+        resetting = set(cars.tolist())
+        owners = {id(g): i for i, g in enumerate(self._generators) if i not in resetting}
+        for i, rng in zip(cars, rngs, strict=True):
+            if rng is not None and owners.setdefault(id(rng), int(i)) != i:
+                raise ValueError(
+                    f"cars {owners[id(rng)]} and {i} share a generator: give each car its own "
+                    "(the parallel step would draw from it on two threads at once)"
+                )
         scanning = np.zeros(self.n, dtype=bool)
         for i, start_s, rng in zip(cars, starts, rngs, strict=True):
             pose = self.track.pose_at(start_s)
@@ -434,6 +444,7 @@ class BatchSimulator:
             self._k[i] = 0
             self._last[i] = 0.0
             self._rngs[i] = _NO_NOISE if rng is None else rng
+            self._generators[i] = rng
             self._noisy[i] = rng is not None
             scanning[i] = True
         scans = np.empty((self.n, self.scanner.num_beams))
