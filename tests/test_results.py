@@ -128,9 +128,12 @@ def test_an_exception_mid_race_closes_the_folder_with_its_cause(tmp_path, asked_
 
     folder = tmp_path / "run"
     expected = RaceInterrupted if asked_to_stop else ImportError
+    def is_stop(exc: BaseException) -> bool:  # the CLI's rule, with the flag given
+        return asked_to_stop or isinstance(exc, KeyboardInterrupt)
+
     with pytest.raises(expected):
         race_into(folder, circuit, spec, resolve_config(spec), 2, on_step=on_step,
-                  stopped=lambda: asked_to_stop)  # fmt: skip
+                  is_stop=is_stop)  # fmt: skip
     meta = yaml.safe_load((folder / "run.yaml").read_text())
     assert meta["status"] == ("interrupted" if asked_to_stop else "failed")
     assert meta["laps_done"] == 0

@@ -26,7 +26,7 @@ from lmrace.cli.common import (
     user_errors,
 )
 from lmrace.errors import LmraceError
-from lmrace.interrupts import check_stop, stop_requested
+from lmrace.interrupts import caused_by_stop, check_stop
 
 PROGRESS_EVERY = 25
 """Planner steps between progress-bar refreshes."""
@@ -85,11 +85,11 @@ def _race_with_progress(folder, circuit, spec, config, laps, mode, profile=False
             if profile:
                 return profile_into(
                     folder, circuit, spec, config, mode, sys.argv, on_step=on_step,
-                    on_lap=on_lap, stopped=stop_requested,
+                    on_lap=on_lap, is_stop=caused_by_stop,
                 )  # fmt: skip
             return race_into(
                 folder, circuit, spec, config, laps, mode, on_step=on_step, on_lap=on_lap,
-                command=sys.argv, stopped=stop_requested, **options,
+                command=sys.argv, is_stop=caused_by_stop, **options,
             )  # fmt: skip
         except RaceInterrupted as exc:
             raise Interrupted(str(exc)) from None

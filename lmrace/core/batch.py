@@ -245,7 +245,9 @@ def batch_step_parallel(
     actives: np.ndarray,
 ) -> None:
     """:func:`batch_step` with the cars spread over numba's threads
-    (``numba.set_num_threads``)."""
+    (``numba.set_num_threads``). A function of its own, not ``batch_step`` jitted a second
+    time with ``parallel=True``: numba's cache keys ignore the target options, so both
+    would load one cached version (numba issue 6845)."""
     for i in prange(actions.shape[0]):
         _step_car(
             i, actions, status, steps, max_steps, last, times, lost, cars, shared, scanner,

@@ -210,7 +210,7 @@ def race_into(
     command: Sequence[str] = (),
     lap_figure: LapFigure | None = None,
     after: Callable[[RaceResult], None] | None = None,
-    stopped: Callable[[], bool] = lambda: False,
+    is_stop: Callable[[BaseException], bool] = lambda exc: isinstance(exc, KeyboardInterrupt),
     **race_options: Any,
 ) -> RaceOutcome:
     """Race into a run folder lap by lap (:mod:`lmrace.core.runs`), interruptibly.
@@ -220,12 +220,13 @@ def race_into(
     runs before the folder is closed as ``complete``. On KeyboardInterrupt the folder is
     closed as ``interrupted`` holding exactly the finished laps, and
     :class:`RaceInterrupted` (a KeyboardInterrupt) says how many. Any other exception closes
-    the folder as ``failed`` and propagates, unless ``stopped()`` says the caller's stop
-    request caused it (a signal inside a compiled module's initialisation surfaces as that
-    module's ImportError): then it is an interrupt too.
+    the folder as ``failed`` and propagates, unless ``is_stop`` says it is the caller's stop
+    (a signal inside a compiled module's initialisation surfaces as that module's
+    ImportError): then it is an interrupt too.
 
     Args:
-        stopped: whether the caller was asked to stop (the command line's signal handlers).
+        is_stop: whether an exception is the caller's stop (the command line's
+            :func:`lmrace.interrupts.caused_by_stop`; default: a KeyboardInterrupt).
         race_options: passed to :func:`run_race` (timers, sim_timers, on_step, snapshots).
     """
     fingerprint = run_fingerprint(spec.name, circuit, config, source_version())
@@ -258,7 +259,7 @@ def race_into(
         if after is not None:
             after(result)
     except BaseException as exc:
-        if isinstance(exc, KeyboardInterrupt) or stopped():
+        if is_stop(exc):
             writer.close("interrupted")
             raise RaceInterrupted(Path(folder), writer.laps_done) from None
         writer.close("failed")
