@@ -27,6 +27,7 @@ VARIANTS = {
     "start_anchor car_position": ["planner.start_anchor=car_position"],
     "consistency_weight 0": ["planner.consistency_weight=0"],
     "map_memory off": ["planner.map_memory=false"],
+    "hidden_corner 4 m": ["planner.hidden_corner=4"],
     "w_max 2.5, nominal width": [
         "planner.localmap.w_max=2.5", "planner.localmap.width_source=nominal",
     ],

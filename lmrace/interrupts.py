@@ -4,7 +4,10 @@
 KeyboardInterrupt. Where Python cannot let that exception through (inside a C callback of
 a compiled library, e.g. while numba loads its cache), it is dropped; the request is kept,
 so every command calls :func:`check_stop` after each planner step and around its figures,
-and the process exits 130 if a request is still pending at the end. The console script
+and the process exits 130 if a request is still pending at the end. The same holds where C
+code prints the KeyboardInterrupt and goes on (``sys.excepthook``, seen inside an import's
+module lock); once a stop is requested, the "Exception ignored" reports of objects the
+interrupt left half-built are not printed either. The console script
 installs the handlers before it imports anything else (:mod:`lmrace.entry`). SIGINT is
 handled even when the process was started with it ignored (a background job of a script).
 Once the command has returned, :func:`finish` ignores both signals: the exit takes
@@ -20,7 +23,7 @@ from __future__ import annotations
 import signal
 import sys
 
-_STOP = {"requested": False}
+_STOP = {"requested": False, "installed": False}
 
 
 def _on_signal(signum: int, frame: object) -> None:
@@ -33,16 +36,32 @@ def _unraisable(hook):
         if issubclass(info.exc_type, KeyboardInterrupt):
             _STOP["requested"] = True  # raised where Python cannot propagate it: checked later
             return
+        if _STOP["requested"]:  # e.g. the __del__ of an object the interrupt left half-built
+            return
         hook(info)
 
     return handle
 
 
+def _excepthook(hook):
+    def handle(exc_type, exc, tb) -> None:
+        if issubclass(exc_type, KeyboardInterrupt):  # printed by C code that went on (an import)
+            _STOP["requested"] = True
+            return
+        hook(exc_type, exc, tb)
+
+    return handle
+
+
 def install() -> None:
-    """Handle SIGINT and SIGTERM as the module docstring says."""
+    """Handle SIGINT and SIGTERM as the module docstring says (a second call does nothing)."""
+    if _STOP["installed"]:
+        return
+    _STOP["installed"] = True
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     sys.unraisablehook = _unraisable(sys.unraisablehook)
+    sys.excepthook = _excepthook(sys.excepthook)
 
 
 def finish() -> None:

@@ -115,3 +115,57 @@ def test_interrupts_keep_the_finished_laps_and_resume_reproduces(tmp_path):
         assert deterministic_text(folder) == expected, f"trial {trial}"
     # the random moments covered interrupts before, between and after laps
     assert {0, 1, 2} <= set(kept_counts), kept_counts
+
+
+def run_python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+
+
+def test_an_interrupt_typer_swallows_still_says_interrupted():
+    """Typer turns a KeyboardInterrupt outside a command's error boundary into exit 130
+    without a word; the entry point still prints the one line."""
+    proc = run_python(
+        "import typer, lmrace.cli as cli\n"
+        "app = typer.Typer()\n"
+        "@app.command()\n"
+        "def boom():\n"
+        "    raise KeyboardInterrupt\n"
+        "cli.app = app\n"
+        "cli.main()\n"
+    )
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.count("interrupted") == 1 and "Traceback" not in proc.stderr
+
+
+def test_an_interrupt_printed_by_c_code_is_a_stop_request_without_a_traceback():
+    """C code that prints a KeyboardInterrupt and goes on (an import's module lock) calls
+    sys.excepthook; after a stop, an object the interrupt left half-built does not report
+    its __del__ failing."""
+    proc = run_python(
+        "import sys\n"
+        "from lmrace import interrupts\n"
+        "interrupts.install()\n"
+        "print(interrupts.stop_requested())\n"
+        "sys.excepthook(KeyboardInterrupt, KeyboardInterrupt(), None)\n"
+        "print(interrupts.stop_requested())\n"
+        "class HalfBuilt:\n"
+        "    def __del__(self):\n"
+        "        self.missing\n"
+        "HalfBuilt()\n"
+        "sys.excepthook(ValueError, ValueError('shown'), None)\n"
+    )
+    assert proc.stdout.split() == ["False", "True"]
+    assert "KeyboardInterrupt" not in proc.stderr and "HalfBuilt" not in proc.stderr
+    assert "ValueError: shown" in proc.stderr  # other errors are still reported
+
+
+def test_before_a_stop_a_failing_del_is_still_reported():
+    proc = run_python(
+        "from lmrace import interrupts\n"
+        "interrupts.install()\n"
+        "class Broken:\n"
+        "    def __del__(self):\n"
+        "        self.missing\n"
+        "Broken()\n"
+    )
+    assert "Broken" in proc.stderr and "AttributeError" in proc.stderr

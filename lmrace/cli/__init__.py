@@ -90,7 +90,7 @@ def main() -> None:
     import warnings
 
     from lmrace import interrupts
-    from lmrace.cli.common import INTERRUPTED_EXIT, err_console
+    from lmrace.cli.common import INTERRUPTED_EXIT, announce_interrupt
 
     interrupts.install()
     if not sys.warnoptions:
@@ -103,18 +103,15 @@ def main() -> None:
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 0
     except KeyboardInterrupt:  # outside a command (while importing, parsing, ...)
-        err_console.print("[bold yellow]interrupted[/]", highlight=False)
         code = INTERRUPTED_EXIT
     except Exception as exc:
         if not interrupts.caused_by_stop(exc):  # e.g. a compiled module's ImportError
             raise
-        err_console.print("[bold yellow]interrupted[/]", highlight=False)
         code = INTERRUPTED_EXIT
     else:
         code = 0
-    if interrupts.stop_requested():
-        if code != INTERRUPTED_EXIT:  # the signal came after the last checkpoint
-            err_console.print("[bold yellow]interrupted[/]", highlight=False)
+    if interrupts.stop_requested() or code == INTERRUPTED_EXIT:
+        announce_interrupt()  # unless the command already said what it kept
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(INTERRUPTED_EXIT)  # every file is closed and whole: skip the slow teardown

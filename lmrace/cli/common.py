@@ -93,6 +93,20 @@ class Interrupted(Exception):
     """A command stopped by Ctrl-C or SIGTERM; the message says what was kept."""
 
 
+_ANNOUNCED = {"done": False}
+
+
+def announce_interrupt(detail: str = "") -> None:
+    """Print the one line of a stopped run, ``interrupted[: detail]``, on stderr (once a
+    process: the command's boundary says what was kept, the entry point only that it stopped;
+    Typer turns a KeyboardInterrupt outside a command into exit 130 without a word)."""
+    if _ANNOUNCED["done"]:
+        return
+    _ANNOUNCED["done"] = True
+    message = f": {escape(detail)}" if detail else ""
+    err_console.print(f"[bold yellow]interrupted[/]{message}", highlight=False, soft_wrap=True)
+
+
 def user_errors(func: F) -> F:
     """The error boundary of a command: an :class:`LmraceError` (or an OSError) becomes one
     line and exit code 2; an interrupt one line and exit code 130."""
@@ -102,10 +116,7 @@ def user_errors(func: F) -> F:
         try:
             return func(*args, **kwargs)
         except (KeyboardInterrupt, Interrupted) as exc:
-            message = f": {escape(str(exc))}" if isinstance(exc, Interrupted) else ""
-            err_console.print(
-                f"[bold yellow]interrupted[/]{message}", highlight=False, soft_wrap=True
-            )
+            announce_interrupt(str(exc) if isinstance(exc, Interrupted) else "")
             raise typer.Exit(INTERRUPTED_EXIT) from None
         except LmraceError as exc:
             raise fail(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None

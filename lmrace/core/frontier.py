@@ -59,6 +59,13 @@ TWO_STAGE_ON_GRIP = ("planner.steer_cap_share=0.75",)
 path (joining it, correcting an error) are driven at 0.75 of the assumed lateral grip,
 measured on the kinematic arc (the car understeers, so it really drives them gentler)."""
 
+LOCAL_ON_GRIP = (*TWO_STAGE_ON_GRIP, "planner.hidden_corner=4.0")
+"""The local planner on saturating tyres also plans its line as if the corner its map
+ends turning into continued for 4 m (:mod:`lmrace.core.localmap_horizon`): a line cut to
+the inside of the visible bend makes it brake while turning into a corner it sees late,
+and braking there spins the car (``--set planner.hidden_corner=0`` measures the frontier
+without it)."""
+
 TWO_STAGE_BRAKING = ("planner.ax_max", ("4.0", "5.0"))
 """The two-stage planners' planned braking and acceleration, swept beside mu (m/s^2 at
 mu = 1; the default 8.5 spins the car): braking at the grip moves load off the rear axle
@@ -78,7 +85,7 @@ slower car slides less far in the few hundredths of a second before the gap is a
 
 
 KNOBS: dict[str, Knob] = {
-    "local-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP, TWO_STAGE_BRAKING),
+    "local-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, LOCAL_ON_GRIP, TWO_STAGE_BRAKING),
     "global-two-stage": Knob("planner.mu", TWO_STAGE_VALUES, TWO_STAGE_ON_GRIP, TWO_STAGE_BRAKING),
     "local-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),
     "global-mpcc": Knob("planner.mu", ("0.4", "0.5", "0.6", "0.7", "0.8", "0.9")),

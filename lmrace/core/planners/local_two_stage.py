@@ -45,6 +45,18 @@ The alternatives are configurable (``free``: v_max, the author's, which assumes 
 straight beyond every horizon; ``stop``: 0). ``benchmarks/local_planner_options.py``
 races each choice and prints its lap times.
 
+Hidden corner beyond the map (``hidden_corner``)
+------------------------------------------------
+The end speed bounds how fast the car reaches the map's end, not the line it takes there:
+a path planned on the visible part alone straightens out of the corridor's open end,
+cutting the inside of a bend that leads into a corner the car will see only a few metres
+at a time. Where the map ends turning, the corner it turns into, an arc of curvature
+``end_kappa`` of length ``hidden_corner``, is appended to the reference
+(:mod:`lmrace.core.localmap_horizon`): the QP then takes the wide entry a corner asks for,
+and the profile brakes for the arc. On saturating tyres this removes the spins of braking
+while turning into gbr's hairpin, so ``lmrace frontier`` switches it on there; on the
+paper's linear tyres, which never saturate, it costs lap time (it is off by default).
+
 Why the commands were restless, and what each option does about it
 -------------------------------------------------------------------
 Measured per step with :meth:`LocalTwoStage.snapshot` (``benchmarks/local_planner_options.py``
@@ -102,6 +114,7 @@ from lmrace.core.config import PlannerConfig
 from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
 from lmrace.core.localmap_fusion import fuse, move
+from lmrace.core.localmap_horizon import hidden_corner
 from lmrace.core.mincurv import (
     CrossedNormalsError,
     InfeasibleError,
@@ -118,6 +131,9 @@ from lmrace.core.trajopt import numerical_heading_curvature
 
 MIN_PATH_POINTS = 3
 """Fewest path nodes a plan can be built on (-)."""
+
+TURN_WINDOW = 2.0
+"""Length of the map's end over which its turn is measured for the hidden corner (m)."""
 
 REPAIR_MARGIN = 0.05
 """A corridor narrowed by a repair keeps at least this half-width beyond the exclusion (m)."""
@@ -227,6 +243,15 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Largest angle between their directions where the new map ends (rad)."""
     memory_max_length: float = 20.0
     """The extended centre line is cut at this length (m): ~50 QP nodes."""
+    hidden_corner: float = 0.0
+    """Length of the corner assumed beyond the map's end where the map ends turning, an
+    arc of curvature ``end_kappa`` appended to the reference the QP plans on
+    (:mod:`lmrace.core.localmap_horizon`) (m; 0 = off, the author's and the default on the
+    paper's linear tyres, where cutting the visible bend is faster and costs no grip;
+    ``lmrace frontier`` uses 4 m on saturating tyres)."""
+    hidden_corner_turn: float = 0.1
+    """Heading change over the map's last ``TURN_WINDOW`` that says the map ends turning
+    (rad)."""
     odometry: Literal["yaw_rate", "steer"] = "yaw_rate"
     """How the previous plan is moved into the new vehicle frame: by the measured yaw rate
     (the IMU) or by the kinematic bicycle on the last steering command."""
@@ -239,7 +264,8 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
         "steer_cap_accel": (0.0, 100.0), "curvature_window": (0.1, 50.0),
         "min_fallback_length": (0.0, 50.0), "consistency_weight": (0.0, 100.0),
         "speed_headroom": (0.0, 10.0), "speed_filter": (0.0, 10.0),
-        "memory_tolerance": (0.01, 10.0),
+        "memory_tolerance": (0.01, 10.0), "hidden_corner": (0.0, 20.0),
+        "hidden_corner_turn": (0.0, 3.1),
         "memory_max_heading": (0.01, 3.1), "memory_max_length": (1.0, 100.0),
         "qp_retries": (0, 10),
     }  # fmt: skip
@@ -402,6 +428,11 @@ class LocalTwoStage:
         """Racing line and speed profile on ``local_map`` (with the fallback chain)."""
         cfg = self.config
         centre, ref_widths = self._reference(local_map)
+        if cfg.hidden_corner > 0 and centre.shape[0] >= MIN_PATH_POINTS:
+            centre, ref_widths = hidden_corner(
+                centre, ref_widths, cfg.end_kappa, cfg.hidden_corner,
+                cfg.localmap.centre_spacing, cfg.hidden_corner_turn, TURN_WINDOW,
+            )  # fmt: skip
         if centre.shape[0] >= MIN_PATH_POINTS:
             try:
                 if cfg.start_anchor in ("car", "car_position"):
