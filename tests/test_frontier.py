@@ -28,8 +28,20 @@ def test_the_best_safe_setting_is_the_fastest_that_completes_every_lap():
     assert best["setting"] == "0.7"
     assert best["lap_time_s"] == pytest.approx(18.2) and best["laps"] == 10
     assert best["lat_acc_p99_mps2"] == pytest.approx(10.0)
+    assert best["at_top"] is False  # 0.9 was tried
     (none,) = best_settings([row("0.9", 1, 5, 3, 16.0)], "planner.mu")
     assert none["setting"] is None and math.isnan(none["lap_time_s"])
+
+
+def test_a_best_setting_at_the_top_of_the_grid_says_so():
+    rows = [row("0.5", 1, 5, 5, 20.0), row("0.7", 1, 5, 5, 18.0), row("0.65", 1, 5, 5, 19.0)]
+    (best,) = best_settings(rows, "planner.mu")
+    assert best["setting"] == "0.7" and best["at_top"] is True
+    from lmrace.core.report.frontier import frontier_markdown
+
+    table = frontier_markdown([{**best, "road_mu": 0.7, "knob": "planner.mu", "limit_s": 15.0,
+                                "gap_to_limit_pct": 20.0}])  # fmt: skip
+    assert "planner.mu = 0.7, the largest tried" in table
 
 
 def test_every_run_of_a_frontier_has_saturating_tyres_at_the_road_friction():

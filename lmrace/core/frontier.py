@@ -135,7 +135,9 @@ def best_settings(
     Returns:
         One row per (planner, map): ``setting`` (the knob's value; None when no setting was
         safe), ``variant`` (:func:`variant_text`), its lap time (mean over the seeds' mean
-        lap times), lateral acceleration p99 and the laps it drove.
+        lap times), lateral acceleration p99, the laps it drove, and ``at_top``: whether
+        the setting is the largest (most aggressive) value of the knob tried, so the
+        planner's frontier may lie beyond the grid.
     """
     keys = (keys,) if isinstance(keys, str) else tuple(keys)
     best = []
@@ -156,13 +158,15 @@ def best_settings(
                 safe.append((time, combo, a_y, laps))
         if safe:
             time, combo, a_y, laps = min(safe)
+            top = max(float(c[0]) for c in settings)
             best.append({"planner": planner, "map": map_name, "setting": combo[0],
                          "variant": variant_text(dict(zip(keys, combo, strict=True)), keys),
-                         "lap_time_s": time, "lat_acc_p99_mps2": a_y, "laps": laps})  # fmt: skip
+                         "lap_time_s": time, "lat_acc_p99_mps2": a_y, "laps": laps,
+                         "at_top": float(combo[0]) == top})  # fmt: skip
         else:
             best.append({"planner": planner, "map": map_name, "setting": None, "variant": "",
                          "lap_time_s": math.nan, "lat_acc_p99_mps2": math.nan,
-                         "laps": 0})  # fmt: skip
+                         "laps": 0, "at_top": False})  # fmt: skip
     return best
 
 

@@ -77,7 +77,8 @@ def frontier_markdown(best: Sequence[Mapping[str, object]]) -> str:
         "# Best safe settings on physical friction", "",
         "Saturating tyres, road friction `road mu`; each planner's knob swept, the fastest "
         "setting that completed every lap of every seed kept; `limit` is the raceline's "
-        "planned flying lap at the road friction.", "",
+        "planned flying lap at the road friction. A best setting that is the largest "
+        "tried may not be the planner's limit (try larger `--values`).", "",
         "| road mu | planner | map | knob = best setting | lap (s) | a_y p99 (m/s^2) | laps "
         "| limit (s) | gap to limit | local vs global |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -86,6 +87,8 @@ def frontier_markdown(best: Sequence[Mapping[str, object]]) -> str:
         setting = "none safe" if r["setting"] is None else f"{r['knob']} = {r['setting']}"
         if r["setting"] is not None and r.get("variant"):
             setting += f" ({r['variant']})"
+        if r.get("at_top"):
+            setting += ", the largest tried"
         vs_global = r.get("gap_to_global_pct")
         vs_global_text = "-" if vs_global is None else f"{_num(vs_global, 1)} %"
         lines.append(
