@@ -169,3 +169,21 @@ def test_before_a_stop_a_failing_del_is_still_reported():
         "Broken()\n"
     )
     assert "Broken" in proc.stderr and "AttributeError" in proc.stderr
+
+
+def test_a_grid_command_keeps_its_runs_on_any_exception_a_stop_surfaced_as(monkeypatch):
+    """sweep, frontier and reproduce: an ImportError after a stop request (a signal inside
+    a compiled module's initialisation) is the stop; before one it is an error."""
+    from lmrace import interrupts
+    from lmrace.cli.common import Interrupted, keeps_on_stop
+
+    with pytest.raises(ImportError):
+        with keeps_on_stop("kept"):
+            raise ImportError("initialization failed")
+    with pytest.raises(Interrupted, match="kept"):
+        with keeps_on_stop("kept"):
+            raise KeyboardInterrupt
+    monkeypatch.setitem(interrupts._STOP, "requested", True)
+    with pytest.raises(Interrupted, match="kept"):
+        with keeps_on_stop("kept"):
+            raise ImportError("initialization failed")

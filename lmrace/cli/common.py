@@ -7,9 +7,10 @@ did not complete (crash or timeout; results written); 2, bad input (one line on 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -18,6 +19,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from lmrace.errors import LmraceError
+from lmrace.interrupts import caused_by_stop
 
 INCOMPLETE_EXIT = 1
 """Exit code of a run in which some laps did not complete."""
@@ -91,6 +93,18 @@ def fail(message: str) -> typer.Exit:
 
 class Interrupted(Exception):
     """A command stopped by Ctrl-C or SIGTERM; the message says what was kept."""
+
+
+@contextlib.contextmanager
+def keeps_on_stop(kept: str) -> Iterator[None]:
+    """Turn the stop (:func:`lmrace.interrupts.caused_by_stop`: Ctrl-C, SIGTERM, or an
+    exception it surfaced as) inside the block into :class:`Interrupted` saying ``kept``."""
+    try:
+        yield
+    except BaseException as exc:
+        if not caused_by_stop(exc):
+            raise
+        raise Interrupted(kept) from None
 
 
 _ANNOUNCED = {"done": False}

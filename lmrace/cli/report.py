@@ -11,12 +11,12 @@ import typer
 from lmrace.cli.common import (
     INCOMPLETE_EXIT,
     ConfigOption,
-    Interrupted,
     MapsDirOption,
     SetOption,
     console,
     default_results_dir,
     err_console,
+    keeps_on_stop,
     track_folders,
     user_errors,
 )
@@ -177,13 +177,9 @@ def sweep(
         str(config.resolve()) if config else None,
     )  # fmt: skip
     progress, on_done = _grid_progress(len(requests), f"sweep {planner}")
-    try:
+    with keeps_on_stop(f"finished runs are in {out_dir / 'runs'} (run again to continue)"):
         with progress:
             records = run_grid(requests, folders, out_dir / "runs", jobs, dask, on_done, sys.argv)
-    except KeyboardInterrupt:
-        raise Interrupted(
-            f"finished runs are in {out_dir / 'runs'} (run again to continue)"
-        ) from None
     written = write_sweep(summary_rows(records, grids), grids, out_dir)
     failed = [r for r in records if r.error]
     for record in failed[:5]:
@@ -241,12 +237,9 @@ def reproduce(
         check_stop()
         progress.console.print(f"[dim]{message}[/]", highlight=False)
 
-    try:
-        with progress:
-            outcome = run_all(plan, out, track_folders(maps_dir), jobs, dask, skip_train,
-                              notify, on_done, sys.argv)  # fmt: skip
-    except KeyboardInterrupt:
-        raise Interrupted(f"finished runs are kept in {out} (run again to continue)") from None
+    with keeps_on_stop(f"finished runs are kept in {out} (run again to continue)"), progress:
+        outcome = run_all(plan, out, track_folders(maps_dir), jobs, dask, skip_train,
+                          notify, on_done, sys.argv)  # fmt: skip
     for line in outcome.skipped:
         err_console.print(f"[yellow]skipped:[/] {line}", highlight=False, soft_wrap=True)
     failed = [r for r in outcome.records if r.error]
@@ -327,16 +320,13 @@ def frontier(
     total = sum(len(r) for *_, r in plan)
     progress, on_done = _grid_progress(total, "frontier")
     results = []
-    try:
+    with keeps_on_stop(f"finished runs are in {out_dir / 'runs'} (run again to continue)"):
         with progress:
             for mu, name, keys, requests in plan:
                 root = out_dir / "runs" / f"road{mu:g}"
                 records = run_grid(requests, folders, root, jobs, dask, on_done, sys.argv)
                 rows = summary_rows(records, [(key, []) for key in keys])
                 results.append((mu, name, keys, rows, best_settings(rows, keys)))
-    except KeyboardInterrupt:
-        kept = out_dir / "runs"
-        raise Interrupted(f"finished runs are in {kept} (run again to continue)") from None
     written = write_frontier(results, limits, out_dir)
     console.print(f"frontier: {written[0]}")
 
