@@ -88,6 +88,8 @@ def main() -> None:
     parser.add_argument("--reference", type=Path, default=None)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.reference is None and "LMRACE_REFERENCE" not in os.environ:
+        parser.error("--reference or LMRACE_REFERENCE: the paper simulator's reference data")
 
     data = np.load((args.reference or Path(os.environ["LMRACE_REFERENCE"])) / "ref_scans.npz")
     ranges = np.asarray(data["ranges"], dtype=float)

@@ -72,6 +72,8 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=20000, help="step calls per batch")
     parser.add_argument("--repeats", type=int, default=25)
     args = parser.parse_args()
+    if args.reference is None and "LMRACE_REFERENCE" not in os.environ:
+        parser.error("--reference or LMRACE_REFERENCE: the paper simulator's reference data")
     params = VehicleParams()
     commands = trace_b_commands(args.reference or Path(os.environ["LMRACE_REFERENCE"]))
     n_steps = len(commands) * 4
