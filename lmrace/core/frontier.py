@@ -77,8 +77,7 @@ needs the gentler one), so both are tried and the best safe one kept."""
 TWO_STAGE_VALUES = ("0.6", "0.65", "0.7", "0.725", "0.75", "0.775", "0.8", "0.85", "0.9")
 """The two-stage planners' assumed frictions tried by default: their lateral limit is
 mu * 8.5 m/s^2, so 0.8 plans for the grip of a road at 0.7 (0.7 g = 6.87 m/s^2) and 0.9
-for 11 % more (the car understeers, and its measured lateral acceleration stays below the
-plan)."""
+for 11 % more than it has."""
 
 FTG_ON_GRIP = ("planner.fast_speed=3.5",)
 """FTG on saturating tyres: a reactive planner sees a corner late and may steer to full
