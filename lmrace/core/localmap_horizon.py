@@ -56,10 +56,10 @@ def hidden_corner(
         (centre, widths) with ``round(length / spacing)`` points appended, or the inputs
         unchanged when the end is straight (or too short to measure).
     """
+    if length <= 0 or centre.shape[0] < 3:
+        return centre, widths
     seg = np.diff(centre, axis=0)
     ds = np.hypot(seg[:, 0], seg[:, 1])
-    if length <= 0 or seg.shape[0] < 2:
-        return centre, widths
     psi = np.arctan2(seg[:, 1], seg[:, 0])
     from_end = np.cumsum(ds[::-1])
     j = max(seg.shape[0] - 1 - int(np.searchsorted(from_end, window)), 0)

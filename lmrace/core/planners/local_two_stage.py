@@ -428,12 +428,12 @@ class LocalTwoStage:
         """Racing line and speed profile on ``local_map`` (with the fallback chain)."""
         cfg = self.config
         centre, ref_widths = self._reference(local_map)
-        if cfg.hidden_corner > 0 and centre.shape[0] >= MIN_PATH_POINTS:
-            centre, ref_widths = hidden_corner(
-                centre, ref_widths, cfg.end_kappa, cfg.hidden_corner,
-                cfg.localmap.centre_spacing, cfg.hidden_corner_turn, TURN_WINDOW,
-            )  # fmt: skip
         if centre.shape[0] >= MIN_PATH_POINTS:
+            if cfg.hidden_corner > 0:
+                centre, ref_widths = hidden_corner(
+                    centre, ref_widths, cfg.end_kappa, cfg.hidden_corner,
+                    cfg.localmap.centre_spacing, cfg.hidden_corner_turn, TURN_WINDOW,
+                )  # fmt: skip
             try:
                 if cfg.start_anchor in ("car", "car_position"):
                     points, widths = anchor_reference(centre, ref_widths, min_gap=cfg.anchor_gap)
