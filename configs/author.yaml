@@ -19,6 +19,8 @@ planners:
     map_memory: false         # every map from its own scan alone
     speed_headroom: 0.0       # the speed command free to run ahead of the car
     speed_filter: 0.0         # the speed command as planned, step by step
+    hidden_corner: 0.0        # the line planned on the visible map alone
+    clearance_reach: 0.0      # the corridor as the map's normals measure it
     localmap:
       wall_choice: first_last   # first candidate wall on the right, last on the left
       arclength_window: 1       # raw chord lengths (noise inflates the walls' length)
@@ -28,7 +30,6 @@ planners:
   global-two-stage:
     cost_form: tph            # the QP cost with the doubled linear term of TPH's code
     profile: open             # speed profile from v_max, closing element skipped
-    steer_cap_accel: 11.772   # sqrt(f g L / tan|delta|) with f = 1.2 (ART)
     speed_preview: 0.0        # the speed command read at the car
     join_distance: 0.0        # steer straight onto the raceline from the start
     wall_margin: null         # the nominal corridor, however close it runs to a wall

@@ -8,9 +8,9 @@ from lmrace.core.planners.global_two_stage import GlobalTwoStageConfig
 
 
 def test_the_steering_cap_share_follows_the_assumed_friction():
-    assert GlobalTwoStageConfig().pursuit_params().cap_accel is None  # the author's: off
-    fixed = GlobalTwoStageConfig(steer_cap_accel=11.772)
-    assert fixed.pursuit_params().cap_accel == 11.772
+    default = GlobalTwoStageConfig().pursuit_params().cap_accel
+    assert default == pytest.approx(1.2 * 9.81)  # the author's 1.2 g
+    assert GlobalTwoStageConfig(steer_cap_accel=None).pursuit_params().cap_accel is None
     for mu in (0.5, 0.8):
         cfg = GlobalTwoStageConfig(mu=mu, steer_cap_accel=11.772, steer_cap_share=0.75)
         assert cfg.pursuit_params().cap_accel == pytest.approx(0.75 * mu * cfg.ay_max)

@@ -248,3 +248,34 @@ def test_the_steering_cap_follows_the_assumed_friction():
         assert abs(action.steer) > 0.03 and action.speed == pytest.approx(cap)
     with pytest.raises(Exception, match="steer_cap_share"):
         planner("planner.steer_cap_share=-1")
+
+
+def test_the_corridor_is_held_clear_of_a_wall_tip_the_map_does_not_show(monkeypatch):
+    """A scan point inside the local map's corridor (a divider's tip its normals miss)
+    narrows the corridor the QP gets beside it, to the point's lateral distance plus the
+    slack path_exclusion / 2 - clearance_distance; clearance_reach=0 leaves it as mapped."""
+    from lmrace.core.localmap import extract
+
+    scan = corridor_scan()
+    obstacles = np.vstack([planner()._obstacles(scan), [[3.0, 0.8]]])
+    corridors = {}
+    for reach in (0.0, 4.0):
+        p = planner(f"planner.clearance_reach={reach}")
+        local_map = extract(scan, p.angles, p.config.localmap)
+        seen = []
+
+        def spy(pts, w, _seen=seen, _solve=p.mincurv.solve, **kw):
+            _seen.append((pts, w))
+            return _solve(pts, w, **kw)
+
+        monkeypatch.setattr(p.mincurv, "solve", spy)
+        assert p.plan_on(local_map, 3.0, obstacles).source == "raceline"
+        corridors[reach] = seen[0]
+    points, mapped = corridors[0.0]
+    _, capped = corridors[4.0]
+    beside = np.abs(points[:, 0] - 3.0) <= 0.3
+    assert beside.any() and np.all(mapped[beside, 1] > 0.95)
+    slack = 0.5 * 1.0 - 0.4  # path_exclusion / 2 - clearance_distance (defaults)
+    np.testing.assert_allclose(capped[beside, 1], 0.8 + slack, atol=0.02)
+    far = points[:, 0] > 4.0
+    np.testing.assert_allclose(capped[far], mapped[far], atol=0.03)

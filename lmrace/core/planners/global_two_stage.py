@@ -26,8 +26,10 @@
    clipped to ±0.4 rad, speed = the profile at the nearest raceline point or, where the
    profile rises, where the car will be ``speed_preview`` seconds later (a feed-forward
    for the lag of the car's speed loop: 1/k_p = v_max / (10 a_max) = 0.21 s in the
-   simulator); optionally capped by the steering speed cap √(a L / tan|δ|) (the author's
-   a = 1.2 g, :func:`lmrace.core.control.steer_speed_cap`).
+   simulator); capped by the steering speed cap √(a L / tan|δ|) with the author's
+   a = 1.2 g (:func:`lmrace.core.control.steer_speed_cap`): where the car is off its
+   line (a chicane on Montreal) pure pursuit steers an arc far tighter than the raceline's,
+   and without the cap the car drives it at the raceline's speed and hits the wall.
 
 If the raceline QP fails on a track (a :class:`~lmrace.core.trajopt.TrajoptError`), the
 planner falls back to the centre line (resampled) with its own speed profile and reports
@@ -116,9 +118,9 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
     """Wheelbase of the pure-pursuit geometry (m)."""
     max_steer: float = 0.4
     """Steering command clip (rad)."""
-    steer_cap_accel: float | None = None
+    steer_cap_accel: float | None = 11.772
     """Lateral acceleration a of the steering speed cap √(a L / tan|δ|), applied for
-    |δ| ≥ 0.03 rad (m/s²; the author's ART value is 1.2 g = 11.772); None: off."""
+    |δ| ≥ 0.03 rad (m/s²; the author's ART value, 1.2 g); None: off."""
     offset_gain: float = 0.0
     """Lookahead at least this times the distance to the raceline (0: the plain law) (-)."""
     join_distance: float = 4.0

@@ -53,9 +53,18 @@ cutting the inside of a bend that leads into a corner the car will see only a fe
 at a time. Where the map ends turning, the corner it turns into, an arc of curvature
 ``end_kappa`` of length ``hidden_corner``, is appended to the reference
 (:mod:`lmrace.core.localmap_horizon`): the QP then takes the wide entry a corner asks for,
-and the profile brakes for the arc. On saturating tyres this removes the spins of braking
-while turning into gbr's hairpin, so ``lmrace frontier`` switches it on there; on the
-paper's linear tyres, which never saturate, it costs lap time (it is off by default).
+and the profile brakes for the arc. Over the 23 tracks of ``python -m benchmarks.all_tracks``
+2 m keeps the lateral acceleration at or below the global planner's almost everywhere,
+where without it the cut bends raised it on most tracks; on saturating tyres it removes
+the spins of braking while turning into gbr's hairpin, where ``lmrace frontier`` uses 4 m.
+
+Corridor clear of what the scan shows (``clearance_reach``)
+-----------------------------------------------------------
+The widths are measured along the centre nodes' normals, which pass beside the tip of a
+thin divider that a hairpin turns around: the corridor there is wider than the track. The
+nodes up to ``clearance_reach`` ahead have their widths capped by the lateral distance of
+the scan points beside them (:mod:`lmrace.core.localmap_clearance`), so the path keeps
+``clearance_distance`` from such a tip (Montreal's hairpin, where the car hit it).
 
 Why the commands were restless, and what each option does about it
 -------------------------------------------------------------------
@@ -113,6 +122,7 @@ import numpy as np
 from lmrace.core.config import PlannerConfig
 from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
+from lmrace.core.localmap_clearance import clear_widths, scan_points
 from lmrace.core.localmap_fusion import fuse, move
 from lmrace.core.localmap_horizon import hidden_corner
 from lmrace.core.mincurv import (
@@ -243,15 +253,27 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Largest angle between their directions where the new map ends (rad)."""
     memory_max_length: float = 20.0
     """The extended centre line is cut at this length (m): ~50 QP nodes."""
-    hidden_corner: float = 0.0
+    hidden_corner: float = 2.0
     """Length of the corner assumed beyond the map's end where the map ends turning, an
     arc of curvature ``end_kappa`` appended to the reference the QP plans on
-    (:mod:`lmrace.core.localmap_horizon`) (m; 0 = off, the author's and the default on the
-    paper's linear tyres, where cutting the visible bend is faster and costs no grip;
-    ``lmrace frontier`` uses 4 m on saturating tyres)."""
+    (:mod:`lmrace.core.localmap_horizon`) (m; 0 = off, the author's; ``lmrace frontier``
+    uses 4 m on saturating tyres)."""
     hidden_corner_turn: float = 0.1
     """Heading change over the map's last ``TURN_WINDOW`` that says the map ends turning
     (rad)."""
+    clearance_reach: float = 4.0
+    """Nodes up to this far along the reference have their half-widths capped by the
+    lateral distance of the scan points beside them, so the corridor stays clear of a
+    wall's tip that the nodes' normals miss (:mod:`lmrace.core.localmap_clearance`) (m;
+    0 = off, the author's)."""
+    clearance_band: float = 0.3
+    """A scan point is beside a node when it lies within this distance of the node along
+    the reference (m)."""
+    clearance_distance: float = 0.4
+    """Least lateral distance the path keeps from a scan point beside a node (m; at most
+    ``path_exclusion`` / 2). The corridor's exclusion keeps ``path_exclusion`` / 2 from
+    the walls the map measured; the cap only binds where the scan shows a wall closer than
+    the map's widths by more than the difference."""
     odometry: Literal["yaw_rate", "steer"] = "yaw_rate"
     """How the previous plan is moved into the new vehicle frame: by the measured yaw rate
     (the IMU) or by the kinematic bicycle on the last steering command."""
@@ -265,7 +287,8 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
         "min_fallback_length": (0.0, 50.0), "consistency_weight": (0.0, 100.0),
         "speed_headroom": (0.0, 10.0), "speed_filter": (0.0, 10.0),
         "memory_tolerance": (0.01, 10.0), "hidden_corner": (0.0, 20.0),
-        "hidden_corner_turn": (0.0, 3.1),
+        "hidden_corner_turn": (0.0, 3.1), "clearance_reach": (0.0, 50.0),
+        "clearance_band": (0.01, 5.0), "clearance_distance": (0.0, 2.5),
         "memory_max_heading": (0.01, 3.1), "memory_max_length": (1.0, 100.0),
         "qp_retries": (0, 10),
     }  # fmt: skip
@@ -281,13 +304,14 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
             "wheelbase",
             "max_steer",
             "curvature_window",
+            "clearance_band",
         )
         bad = self.check_limits()
         bad += [f"{name} must be > 0" for name in positive if not getattr(self, name) > 0]
         non_negative = ("path_exclusion", "preview_const", "preview_speed", "qp_ridge",
                         "anchor_gap", "lookahead_speed", "steer_cap_accel",
                         "min_fallback_length", "consistency_weight",
-                        "speed_headroom", "speed_filter")  # fmt: skip
+                        "speed_headroom", "speed_filter", "clearance_reach")  # fmt: skip
         bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
         if bad:
             raise ValueError("; ".join(bad))
@@ -356,6 +380,9 @@ class LocalTwoStage:
             backend=config.qp_solver,
         )
         self.speed_params = config.speed_params()
+        self._beam_cos, self._beam_sin = np.cos(self.angles), np.sin(self.angles)
+        self._obstacle_range = config.clearance_reach + config.localmap.w_max
+        """Scan points farther than this cannot be beside a node within the reach (m)."""
         if config.end_speed == "corner":
             self.v_end: float | None = min(
                 config.v_max, math.sqrt(config.mu * config.ay_max / config.end_kappa)
@@ -385,7 +412,7 @@ class LocalTwoStage:
             local_map = extract(obs.scan, self.angles, self.config.localmap)
         with self.timers.section("planning"):
             self._motion = self._odometry(obs)
-            plan = self.plan_on(local_map, obs.speed)
+            plan = self.plan_on(local_map, obs.speed, self._obstacles(obs.scan))
             action = self.track(plan, obs.speed)
         self._previous = plan
         self._last_action = action
@@ -424,8 +451,21 @@ class LocalTwoStage:
             self._memory = (centre, widths)
         return centre, widths
 
-    def plan_on(self, local_map: LocalMap, speed: float) -> LocalPlan:
-        """Racing line and speed profile on ``local_map`` (with the fallback chain)."""
+    def _obstacles(self, scan: np.ndarray) -> np.ndarray | None:
+        """(p, 2) scan points near enough to cap the corridor, or None when ``clearance_reach``
+        is 0."""
+        if self.config.clearance_reach <= 0:
+            return None
+        return scan_points(
+            np.asarray(scan, dtype=np.float64), self._beam_cos, self._beam_sin,
+            self.config.localmap.min_range, self._obstacle_range,
+        )  # fmt: skip
+
+    def plan_on(
+        self, local_map: LocalMap, speed: float, obstacles: np.ndarray | None = None
+    ) -> LocalPlan:
+        """Racing line and speed profile on ``local_map`` (with the fallback chain);
+        ``obstacles``: (p, 2) scan points the corridor is held clear of (vehicle frame, m)."""
         cfg = self.config
         centre, ref_widths = self._reference(local_map)
         if centre.shape[0] >= MIN_PATH_POINTS:
@@ -442,6 +482,8 @@ class LocalTwoStage:
                     points, widths, heading = centre, ref_widths, None
                 if points.shape[0] < MIN_PATH_POINTS:
                     raise TrajoptError("local map ends at the car")
+                if obstacles is not None:
+                    widths = self._clear(points, widths, obstacles)
                 result = self._solve(points, widths, heading)
                 speeds, t_plan = self._profile(result.points, speed, result.kappa)
                 return LocalPlan(
@@ -463,6 +505,20 @@ class LocalTwoStage:
         self._count("fallback_stop")
         stop = np.array([[0.0, 0.0], [cfg.min_fallback_length, 0.0]])
         return LocalPlan(local_map, stop, np.zeros(2), "stop")
+
+    def _clear(self, points: np.ndarray, widths: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+        """The widths capped by the scan points beside the nodes, node 0 (the car, pinned)
+        left alone and none below the exclusion plus ``REPAIR_MARGIN``, so the corridor
+        stays feasible."""
+        cfg = self.config
+        slack = max(0.5 * cfg.path_exclusion - cfg.clearance_distance, 0.0)
+        capped = clear_widths(
+            points, widths, obstacles, cfg.clearance_reach, cfg.clearance_band, slack
+        )
+        floor = np.minimum(widths, 0.5 * cfg.path_exclusion + REPAIR_MARGIN)
+        capped = np.maximum(capped, floor)
+        capped[0] = widths[0]
+        return capped
 
     def _solve(
         self, points: np.ndarray, widths: np.ndarray, heading: float | None

@@ -1,0 +1,115 @@
+r"""Corridor widths held clear of what the LiDAR sees beside each node.
+
+A local map's half-widths are measured along each centre node's normal. Where a wall ends
+in a tip, the end of a thin divider that a hairpin turns around, the normals of the nodes
+around the tip pass beside it: the corridor there is wider than the track, and the path
+the QP plans on it grazes the tip (Montreal's hairpin at s ≈ 176 m).
+
+:func:`clear_widths` caps each node's half-width on each side by the lateral distance of
+the scan points beside the node, those within ``band`` of it along the reference. In the
+frame of node i (centre c_i, unit tangent τ_i, left normal n_i), a scan point z has
+
+    t = (z - c_i) · τ_i,   l = (z - c_i) · n_i                       (node frame)
+
+and, for the points with |t| ≤ band,
+
+    w_l,i ← min(w_l,i, σ + min{l : l > 0}),   w_r,i ← min(w_r,i, σ + min{-l : l < 0}),  (cap)
+
+where the slack σ ≥ 0 is how much more the corridor's own exclusion keeps the path from the
+walls than it need stay from a scan point.
+
+Along a wall the normals meet, the cap changes nothing: the wall's points beside a node
+are as far as its measured width, farther on the inside of a bend; on the outside of a
+bend of radius R they are closer by about band² / (2 R), a centimetre for a 0.3 m band
+and R = 4 m. Only nodes up to ``reach`` along the reference are capped: the planner replans
+25 times a second, so a tip farther ahead is capped when the car comes near it, and the
+cost stays that of a few thousand distances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["clear_widths", "scan_points"]
+
+
+def clear_widths(
+    points: np.ndarray,
+    widths: np.ndarray,
+    obstacles: np.ndarray,
+    reach: float,
+    band: float,
+    slack: float = 0.0,
+) -> np.ndarray:
+    """The half-widths capped by the obstacles beside each node (module docstring).
+
+    Args:
+        points: (n, 2) reference nodes, n ≥ 2, in the obstacles' frame (m).
+        widths: (n, 2) half-widths [right, left] at the nodes (m).
+        obstacles: (p, 2) scan points (m); p may be 0.
+        reach: only nodes up to this arc length along the reference are capped (m).
+        band: a point is beside a node when |t| ≤ band (m), > 0.
+        slack: each cap is the point's lateral distance plus this (m): the corridor's own
+            exclusion keeps the path that much farther from the walls than it need stay
+            from a scan point.
+
+    Returns:
+        (n, 2) capped widths (a new array; never wider than ``widths``).
+    """
+    out = np.array(widths, dtype=np.float64)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    obs = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 2)
+    _cap(pts, out, obs, float(reach), float(band), float(slack))
+    return out
+
+
+@njit(cache=True)
+def scan_points(
+    ranges: np.ndarray, cos: np.ndarray, sin: np.ndarray, lo: float, hi: float
+) -> np.ndarray:
+    """(p, 2) points z = r (cos θ, sin θ) of the beams with lo < r < hi (m), in beam order.
+
+    Args:
+        ranges: (b,) beam ranges (m); non-finite ones are skipped.
+        cos, sin: (b,) cosines and sines of the beam angles.
+        lo, hi: the open range interval kept (m).
+    """
+    out = np.empty((ranges.shape[0], 2))
+    p = 0
+    for j in range(ranges.shape[0]):
+        r = ranges[j]
+        if lo < r < hi:  # False for NaN and inf
+            out[p, 0] = r * cos[j]
+            out[p, 1] = r * sin[j]
+            p += 1
+    return out[:p]
+
+
+@njit(cache=True)
+def _cap(points: np.ndarray, widths: np.ndarray, obstacles: np.ndarray, reach: float,
+         band: float, slack: float) -> None:  # fmt: skip
+    """(node frame) and (cap) of the module docstring, in place on ``widths``; the
+    tangent at a node is the central difference of its neighbours (one-sided at the ends)."""
+    n = points.shape[0]
+    s = 0.0
+    for i in range(n):
+        if i > 0:
+            s += np.hypot(points[i, 0] - points[i - 1, 0], points[i, 1] - points[i - 1, 1])
+            if s > reach:
+                return
+        a, b = max(i - 1, 0), min(i + 1, n - 1)
+        tx, ty = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1]
+        norm = np.hypot(tx, ty)
+        if norm < 1e-12:
+            continue
+        tx, ty = tx / norm, ty / norm
+        for j in range(obstacles.shape[0]):
+            rx, ry = obstacles[j, 0] - points[i, 0], obstacles[j, 1] - points[i, 1]
+            if abs(rx * tx + ry * ty) > band:
+                continue
+            lat = rx * -ty + ry * tx
+            if lat > 0.0:
+                widths[i, 1] = min(widths[i, 1], lat + slack)
+            elif lat < 0.0:
+                widths[i, 0] = min(widths[i, 0], slack - lat)
