@@ -4,8 +4,9 @@
 
 Lap 0 of ``local-two-stage`` at mu 0.6 (``--mu``) with lmrace's defaults, then with one
 option changed at a time (the end-speed condition, the start anchor, the consistency
-term, the map memory, the planner's local-map thresholds, the speed-command filter and
-headroom, the lookahead, the curvature the profile brakes for) and with every author
+term, the map memory, the hidden corner, the corridor's scan clearance, the planner's
+local-map thresholds, the speed-command filter and headroom, the lookahead, the curvature
+the profile brakes for) and with every author
 switch of ``configs/author.yaml``. Prints, per track: lap time (s), status, lateral
 acceleration p99 (m/s^2), and the mean steering (mrad) and speed (m/s) command change per
 step: what each choice buys and what it costs.
@@ -27,7 +28,9 @@ VARIANTS = {
     "start_anchor car_position": ["planner.start_anchor=car_position"],
     "consistency_weight 0": ["planner.consistency_weight=0"],
     "map_memory off": ["planner.map_memory=false"],
+    "hidden_corner 0 (author)": ["planner.hidden_corner=0"],
     "hidden_corner 4 m": ["planner.hidden_corner=4"],
+    "clearance_reach 0 (author)": ["planner.clearance_reach=0"],
     "w_max 2.5, nominal width": [
         "planner.localmap.w_max=2.5", "planner.localmap.width_source=nominal",
     ],

@@ -279,3 +279,41 @@ def test_the_corridor_is_held_clear_of_a_wall_tip_the_map_does_not_show(monkeypa
     np.testing.assert_allclose(capped[beside, 1], 0.8 + slack, atol=0.02)
     far = points[:, 0] > 4.0
     np.testing.assert_allclose(capped[far], mapped[far], atol=0.03)
+
+
+def test_each_step_holds_its_corridor_clear_of_its_own_scan(monkeypatch):
+    """``plan`` passes the scan's returns within reach to the cap and only the mapped nodes
+    are capped; ``clearance_reach=0`` skips the cap."""
+    from lmrace.core.localmap_clearance import scan_points
+
+    scan = corridor_scan()
+    for reach, called in ((4.0, True), (0.0, False)):
+        p = planner(f"planner.clearance_reach={reach}", "planner.hidden_corner=0")
+        calls = []
+        clear = p._clear
+        monkeypatch.setattr(p, "_clear", lambda *a, _c=calls, _f=clear: _c.append(a) or _f(*a))
+        p.plan(ScanObservation(scan, 3.0))
+        assert bool(calls) is called
+        if called:
+            points, _, obstacles, mapped = calls[0]
+            r = np.asarray(scan)
+            expected = scan_points(r, np.cos(p.angles), np.sin(p.angles), 0.0, 4.0 + 0.3)
+            assert mapped == points.shape[0]  # no hidden corner: every node is mapped
+            assert obstacles.shape[0] >= expected.shape[0] > 0
+
+
+def test_a_tip_near_the_centre_line_pushes_the_path_past_it():
+    """A scan point 0.1 m left of the centre line: the corridor there lies wholly right of
+    the reference, and the planned path passes at least clearance_distance from the point
+    at the nodes beside it."""
+    from lmrace.core.localmap import extract
+
+    scan = corridor_scan()
+    p = planner()
+    local_map = extract(scan, p.angles, p.config.localmap)
+    tip = np.array([3.0, 0.1])
+    plan = p.plan_on(local_map, 3.0, np.vstack([p._obstacles(scan), tip]))
+    assert plan.source == "raceline"
+    beside = np.abs(plan.path[:, 0] - tip[0]) <= 0.3
+    assert beside.any()
+    assert np.all(tip[1] - plan.path[beside, 1] >= 0.4 - 1e-6)

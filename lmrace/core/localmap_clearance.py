@@ -3,7 +3,7 @@ r"""Corridor widths held clear of what the LiDAR sees beside each node.
 A local map's half-widths are measured along each centre node's normal. Where a wall ends
 in a tip, the end of a thin divider that a hairpin turns around, the normals of the nodes
 around the tip pass beside it: the corridor there is wider than the track, and the path
-the QP plans on it grazes the tip (Montreal's hairpin at s ≈ 176 m).
+the QP plans on it grazes the tip (the hairpin of the Montreal track is one).
 
 :func:`clear_widths` caps each node's half-width on each side by the lateral distance of
 the scan points beside the node, those within ``band`` of it along the reference. In the
@@ -15,15 +15,17 @@ and, for the points with |t| ≤ band,
 
     w_l,i ← min(w_l,i, σ + min{l : l > 0}),   w_r,i ← min(w_r,i, σ + min{-l : l < 0}),  (cap)
 
-where the slack σ ≥ 0 is how much more the corridor's own exclusion keeps the path from the
+where the slack σ is how much more the corridor's own exclusion keeps the path from the
 walls than it need stay from a scan point.
 
-Along a wall the normals meet, the cap changes nothing: the wall's points beside a node
-are as far as its measured width, farther on the inside of a bend; on the outside of a
-bend of radius R they are closer by about band² / (2 R), a centimetre for a 0.3 m band
-and R = 4 m. Only nodes up to ``reach`` along the reference are capped: the planner replans
-25 times a second, so a tip farther ahead is capped when the car comes near it, and the
-cost stays that of a few thousand distances.
+Along a wall parallel to the reference, the cap binds by no more than the curvature of the
+wall within the band: the points beside a node are as far as the measured width, farther
+on the inside of a bend, closer on the outside of a bend of radius R by about
+band² / (2 R), a centimetre for a 0.3 m band and R = 4 m (the slack absorbs it). A wall at
+an angle θ to the reference is closer by up to band · tan θ at the band's ends. Only nodes
+up to ``reach`` along the reference are capped: the planner replans 25 times a second, so
+a tip farther ahead is capped when the car comes near it, and the cost stays that of
+about ten nodes against the beams within a few metres.
 """
 
 from __future__ import annotations
@@ -50,9 +52,9 @@ def clear_widths(
         obstacles: (p, 2) scan points (m); p may be 0.
         reach: only nodes up to this arc length along the reference are capped (m).
         band: a point is beside a node when |t| ≤ band (m), > 0.
-        slack: each cap is the point's lateral distance plus this (m): the corridor's own
-            exclusion keeps the path that much farther from the walls than it need stay
-            from a scan point.
+        slack: each cap is the point's lateral distance plus this (m; may be negative):
+            the corridor's own exclusion keeps the path that much farther from the walls
+            than it need stay from a scan point.
 
     Returns:
         (n, 2) capped widths (a new array; never wider than ``widths``).

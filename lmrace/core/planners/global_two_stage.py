@@ -26,10 +26,11 @@
    clipped to ±0.4 rad, speed = the profile at the nearest raceline point or, where the
    profile rises, where the car will be ``speed_preview`` seconds later (a feed-forward
    for the lag of the car's speed loop: 1/k_p = v_max / (10 a_max) = 0.21 s in the
-   simulator); capped by the steering speed cap √(a L / tan|δ|) with the author's
-   a = 1.2 g (:func:`lmrace.core.control.steer_speed_cap`): where the car is off its
-   line (a chicane on Montreal) pure pursuit steers an arc far tighter than the raceline's,
-   and without the cap the car drives it at the raceline's speed and hits the wall.
+   simulator); capped by the steering speed cap √(a L / tan|δ|), by default with the
+   author's a = 1.2 g (:func:`lmrace.core.control.steer_speed_cap`; ``steer_cap_share``
+   replaces it, ``steer_cap_accel=null`` or 0 turns it off): where the car is off its
+   line (the particle filter's error in a chicane) pure pursuit steers an arc far tighter
+   than the raceline's, and without the cap the car drives it at the raceline's speed.
 
 If the raceline QP fails on a track (a :class:`~lmrace.core.trajopt.TrajoptError`), the
 planner falls back to the centre line (resampled) with its own speed profile and reports
@@ -120,7 +121,7 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
     """Steering command clip (rad)."""
     steer_cap_accel: float | None = 11.772
     """Lateral acceleration a of the steering speed cap √(a L / tan|δ|), applied for
-    |δ| ≥ 0.03 rad (m/s²; the author's ART value, 1.2 g); None: off."""
+    |δ| ≥ 0.03 rad (m/s²; the author's ART value, 1.2 g); None or 0: off."""
     offset_gain: float = 0.0
     """Lookahead at least this times the distance to the raceline (0: the plain law) (-)."""
     join_distance: float = 4.0
@@ -144,6 +145,8 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
             problems.append("lookahead_const and wheelbase must be > 0")
         if self.wall_margin is not None and not 0.0 <= self.wall_margin <= MAX_WALL_MARGIN:
             problems.append(f"wall_margin must be in [0, {MAX_WALL_MARGIN}] m or null")
+        if self.steer_cap_accel is not None and not 0.0 <= self.steer_cap_accel <= 100.0:
+            problems.append("steer_cap_accel must be in [0, 100] m/s^2 (0 or null: off)")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -170,7 +173,7 @@ class GlobalTwoStageConfig(SteerCapLimits, LocalisationOptions, PlannerConfig):
             l_s=self.lookahead_speed,
             wheelbase=self.wheelbase,
             max_steer=self.max_steer,
-            cap_accel=self.steer_cap_of(self.steer_cap_accel),
+            cap_accel=self.steer_cap_of(self.steer_cap_accel) or None,
             offset_gain=self.offset_gain,
             speed_preview=self.speed_preview,
         )

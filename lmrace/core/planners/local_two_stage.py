@@ -12,8 +12,9 @@ Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw 
 2. **Minimum-curvature path.** The car is prepended to the centre line as node 0
    (:func:`anchor_reference`, nodes behind it dropped) and the open minimum-curvature QP
    (:class:`MinCurvSolver`, DAQP's dense active set by default) is solved with the start
-   pinned to the car along its heading (``start_anchor``); the corridor is the widths
-   minus ``path_exclusion`` / 2 on each side and |κ| ≤ ``kappa_bound``. The consistency
+   pinned to the car along its heading (``start_anchor``); the corridor is the widths,
+   capped near the car by the scan points beside them (below), minus ``path_exclusion`` / 2
+   on each side, and |κ| ≤ ``kappa_bound``. The consistency
    term w_c Σ (α_i - ᾱ_i)² (``consistency_weight``, :mod:`lmrace.core.mincurv.prior`)
    keeps the path near the previous one, moved by odometry, so that it does not twitch
    with every new scan.
@@ -53,18 +54,19 @@ cutting the inside of a bend that leads into a corner the car will see only a fe
 at a time. Where the map ends turning, the corner it turns into, an arc of curvature
 ``end_kappa`` of length ``hidden_corner``, is appended to the reference
 (:mod:`lmrace.core.localmap_horizon`): the QP then takes the wide entry a corner asks for,
-and the profile brakes for the arc. Over the 23 tracks of ``python -m benchmarks.all_tracks``
-2 m keeps the lateral acceleration at or below the global planner's almost everywhere,
-where without it the cut bends raised it on most tracks; on saturating tyres it removes
-the spins of braking while turning into gbr's hairpin, where ``lmrace frontier`` uses 4 m.
+and the profile brakes for the arc: the car brakes before the bend rather than in it, and
+reaches a lower lateral acceleration there (``python -m benchmarks.all_tracks`` measures it
+against the global planner on every track). On saturating tyres, braking in the bend
+spins the car; ``lmrace frontier`` uses 4 m there.
 
 Corridor clear of what the scan shows (``clearance_reach``)
 -----------------------------------------------------------
 The widths are measured along the centre nodes' normals, which pass beside the tip of a
 thin divider that a hairpin turns around: the corridor there is wider than the track. The
-nodes up to ``clearance_reach`` ahead have their widths capped by the lateral distance of
-the scan points beside them (:mod:`lmrace.core.localmap_clearance`), so the path keeps
-``clearance_distance`` from such a tip (Montreal's hairpin, where the car hit it).
+mapped nodes up to ``clearance_reach`` ahead have their widths capped by the lateral
+distance of the scan points beside them (:mod:`lmrace.core.localmap_clearance`), so at
+those nodes the path keeps ``clearance_distance`` from such a tip, unless the corridor
+left would be narrower than the QP needs (``LocalTwoStage._clear``).
 
 Why the commands were restless, and what each option does about it
 -------------------------------------------------------------------
@@ -270,10 +272,10 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """A scan point is beside a node when it lies within this distance of the node along
     the reference (m)."""
     clearance_distance: float = 0.4
-    """Least lateral distance the path keeps from a scan point beside a node (m; at most
-    ``path_exclusion`` / 2). The corridor's exclusion keeps ``path_exclusion`` / 2 from
-    the walls the map measured; the cap only binds where the scan shows a wall closer than
-    the map's widths by more than the difference."""
+    """Lateral distance from a scan point beside a node that the path is kept at, at that
+    node (m). The corridor's exclusion keeps ``path_exclusion`` / 2 from the walls the map
+    measured, so the cap binds only where the scan shows a wall closer than the map's
+    widths by more than the difference."""
     odometry: Literal["yaw_rate", "steer"] = "yaw_rate"
     """How the previous plan is moved into the new vehicle frame: by the measured yaw rate
     (the IMU) or by the kinematic bicycle on the last steering command."""
@@ -311,7 +313,8 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
         non_negative = ("path_exclusion", "preview_const", "preview_speed", "qp_ridge",
                         "anchor_gap", "lookahead_speed", "steer_cap_accel",
                         "min_fallback_length", "consistency_weight",
-                        "speed_headroom", "speed_filter", "clearance_reach")  # fmt: skip
+                        "speed_headroom", "speed_filter", "clearance_reach",
+                        "clearance_distance")  # fmt: skip
         bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
         if bad:
             raise ValueError("; ".join(bad))
@@ -381,8 +384,13 @@ class LocalTwoStage:
         )
         self.speed_params = config.speed_params()
         self._beam_cos, self._beam_sin = np.cos(self.angles), np.sin(self.angles)
-        self._obstacle_range = config.clearance_reach + config.localmap.w_max
-        """Scan points farther than this cannot be beside a node within the reach (m)."""
+        lm = config.localmap
+        self._obstacle_range = min(
+            config.clearance_reach + math.hypot(config.clearance_band, lm.w_max),
+            lm.max_range - lm.max_range_margin,
+        )
+        """Returns beyond this are no return, or too far to be beside a node within the
+        reach and closer to it than a half-width can be (m)."""
         if config.end_speed == "corner":
             self.v_end: float | None = min(
                 config.v_max, math.sqrt(config.mu * config.ay_max / config.end_kappa)
@@ -469,11 +477,13 @@ class LocalTwoStage:
         cfg = self.config
         centre, ref_widths = self._reference(local_map)
         if centre.shape[0] >= MIN_PATH_POINTS:
+            seen = centre.shape[0]
             if cfg.hidden_corner > 0:
                 centre, ref_widths = hidden_corner(
                     centre, ref_widths, cfg.end_kappa, cfg.hidden_corner,
                     cfg.localmap.centre_spacing, cfg.hidden_corner_turn, TURN_WINDOW,
                 )  # fmt: skip
+            assumed = centre.shape[0] - seen
             try:
                 if cfg.start_anchor in ("car", "car_position"):
                     points, widths = anchor_reference(centre, ref_widths, min_gap=cfg.anchor_gap)
@@ -483,7 +493,7 @@ class LocalTwoStage:
                 if points.shape[0] < MIN_PATH_POINTS:
                     raise TrajoptError("local map ends at the car")
                 if obstacles is not None:
-                    widths = self._clear(points, widths, obstacles)
+                    widths = self._clear(points, widths, obstacles, points.shape[0] - assumed)
                 result = self._solve(points, widths, heading)
                 speeds, t_plan = self._profile(result.points, speed, result.kappa)
                 return LocalPlan(
@@ -506,19 +516,28 @@ class LocalTwoStage:
         stop = np.array([[0.0, 0.0], [cfg.min_fallback_length, 0.0]])
         return LocalPlan(local_map, stop, np.zeros(2), "stop")
 
-    def _clear(self, points: np.ndarray, widths: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """The widths capped by the scan points beside the nodes, node 0 (the car, pinned)
-        left alone and none below the exclusion plus ``REPAIR_MARGIN``, so the corridor
-        stays feasible."""
+    def _clear(
+        self, points: np.ndarray, widths: np.ndarray, obstacles: np.ndarray, mapped: int
+    ) -> np.ndarray:
+        """The widths capped by the scan points beside the first ``mapped`` nodes (those
+        after them are the hidden corner, an assumed arc whose widths are assumed too).
+
+        A capped corridor may lie wholly on one side of the reference (a tip near the
+        centre line pushes the path past it), but it keeps the room the QP needs: where
+        the capped half-widths add up to less than the exclusion plus 2 ``REPAIR_MARGIN``,
+        the cuts at that node are given back in proportion until they do (all of them
+        when the mapped corridor itself was that narrow)."""
         cfg = self.config
-        slack = max(0.5 * cfg.path_exclusion - cfg.clearance_distance, 0.0)
-        capped = clear_widths(
-            points, widths, obstacles, cfg.clearance_reach, cfg.clearance_band, slack
-        )
-        floor = np.minimum(widths, 0.5 * cfg.path_exclusion + REPAIR_MARGIN)
-        capped = np.maximum(capped, floor)
-        capped[0] = widths[0]
-        return capped
+        capped = widths.copy()
+        capped[:mapped] = clear_widths(
+            points[:mapped], widths[:mapped], obstacles, cfg.clearance_reach,
+            cfg.clearance_band, 0.5 * cfg.path_exclusion - cfg.clearance_distance,
+        )  # fmt: skip
+        short = cfg.path_exclusion + 2.0 * REPAIR_MARGIN - capped.sum(axis=1)
+        cut = widths - capped
+        total = cut.sum(axis=1)
+        back = np.where(short > 0.0, np.minimum(short / np.maximum(total, 1e-12), 1.0), 0.0)
+        return capped + cut * back[:, None]
 
     def _solve(
         self, points: np.ndarray, widths: np.ndarray, heading: float | None
