@@ -55,11 +55,14 @@ class RewardConfig:
     """Progress reward per lap covered (-)."""
     expert: str = "global-two-stage"
     """Registry name of the TAL expert (it gets the track, the grid and the true pose)."""
-    expert_set: tuple[str, ...] = ("offset_gain=1.5",)
+    expert_set: tuple[str, ...] = ("offset_gain=1.5", "steer_cap_accel=0")
     """Parameters of the expert as ``key=value`` (its planner section), e.g. ``mu=0.9``.
     The default lengthens the pursuit lookahead to 1.5 x the car's distance from the
     raceline, so the expert steers back to it from anywhere an exploring agent drives (the
-    plain lookahead circle misses a raceline farther away than 0.6 + 0.0875 v m)."""
+    plain lookahead circle misses a raceline farther away than 0.6 + 0.0875 v m), and
+    turns the global planner's steering speed cap off: steering back from far off the
+    line, the capped expert would ask for a crawl, and the reward would teach it (the
+    agents of ``lmrace reproduce`` were trained and selected with this expert)."""
 
     def __post_init__(self) -> None:
         if not (self.steer_scale > 0 and self.speed_scale > 0):
