@@ -492,8 +492,9 @@ class LocalTwoStage:
                     points, widths, heading = centre, ref_widths, None
                 if points.shape[0] < MIN_PATH_POINTS:
                     raise TrajoptError("local map ends at the car")
-                if obstacles is not None:
-                    widths = self._clear(points, widths, obstacles, points.shape[0] - assumed)
+                mapped = points.shape[0] - assumed  # < 1 when the car is past the map's end
+                if obstacles is not None and mapped > 0:
+                    widths = self._clear(points, widths, obstacles, mapped)
                 result = self._solve(points, widths, heading)
                 speeds, t_plan = self._profile(result.points, speed, result.kappa)
                 return LocalPlan(
