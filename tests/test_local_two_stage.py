@@ -284,18 +284,21 @@ def test_the_corridor_is_held_clear_of_a_wall_tip_the_map_does_not_show(monkeypa
 def test_each_step_holds_its_corridor_clear_of_its_own_scan(monkeypatch):
     """``plan`` passes the scan's returns within reach to the cap and only the mapped nodes
     are capped; ``clearance_reach=0`` skips the cap."""
+    import lmrace.core.planners.local_two_stage as module
     from lmrace.core.localmap_clearance import scan_points
 
     scan = corridor_scan()
+    clear = module.clear_corridor
     for reach, called in ((4.0, True), (0.0, False)):
         p = planner(f"planner.clearance_reach={reach}", "planner.hidden_corner=0")
         calls = []
-        clear = p._clear
-        monkeypatch.setattr(p, "_clear", lambda *a, _c=calls, _f=clear: _c.append(a) or _f(*a))
+        monkeypatch.setattr(
+            module, "clear_corridor", lambda *a, _c=calls, _f=clear: _c.append(a) or _f(*a)
+        )
         p.plan(ScanObservation(scan, 3.0))
         assert bool(calls) is called
         if called:
-            points, _, obstacles, mapped = calls[0]
+            points, _, obstacles, mapped = calls[0][:4]
             r = np.asarray(scan)
             expected = scan_points(r, np.cos(p.angles), np.sin(p.angles), 0.0, 4.0 + 0.3)
             assert mapped == points.shape[0]  # no hidden corner: every node is mapped

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["clear_widths", "scan_points"]
+__all__ = ["clear_corridor", "clear_widths", "scan_points"]
 
 
 def clear_widths(
@@ -64,6 +64,45 @@ def clear_widths(
     obs = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 2)
     _cap(pts, out, obs, float(reach), float(band), float(slack))
     return out
+
+
+def clear_corridor(
+    points: np.ndarray,
+    widths: np.ndarray,
+    obstacles: np.ndarray,
+    mapped: int,
+    reach: float,
+    band: float,
+    slack: float,
+    least_width: float,
+) -> np.ndarray:
+    """The corridor of the first ``mapped`` nodes capped by :func:`clear_widths`, kept wide
+    enough for the QP.
+
+    The nodes after ``mapped`` (an assumed continuation, such as the hidden corner, whose
+    widths are assumed too) are left alone, and so is every node when ``mapped`` < 1 (the
+    car past the map's end). A capped corridor may lie wholly on one side of the reference
+    (a tip near the centre line pushes the path past it); where the capped half-widths add
+    up to less than ``least_width``, the cuts at that node are given back in proportion
+    until they do (all of them when the corridor itself was that narrow).
+
+    Args:
+        points, widths, obstacles, reach, band, slack: as for :func:`clear_widths`.
+        mapped: number of leading nodes that may be capped (-).
+        least_width: smallest w_r + w_l a cap may leave (m).
+
+    Returns:
+        (n, 2) widths (a new array; never wider than ``widths``).
+    """
+    capped = np.array(widths, dtype=np.float64)
+    if mapped < 1:
+        return capped
+    capped[:mapped] = clear_widths(points[:mapped], widths[:mapped], obstacles, reach, band, slack)
+    short = least_width - capped.sum(axis=1)
+    cut = widths - capped
+    total = cut.sum(axis=1)
+    back = np.where(short > 0.0, np.minimum(short / np.maximum(total, 1e-12), 1.0), 0.0)
+    return capped + cut * back[:, None]
 
 
 @njit(cache=True)

@@ -66,7 +66,7 @@ thin divider that a hairpin turns around: the corridor there is wider than the t
 mapped nodes up to ``clearance_reach`` ahead have their widths capped by the lateral
 distance of the scan points beside them (:mod:`lmrace.core.localmap_clearance`), so at
 those nodes the path keeps ``clearance_distance`` from such a tip, unless the corridor
-left would be narrower than the QP needs (``LocalTwoStage._clear``).
+left would be narrower than the QP needs (:func:`clear_corridor`).
 
 Why the commands were restless, and what each option does about it
 -------------------------------------------------------------------
@@ -124,7 +124,7 @@ import numpy as np
 from lmrace.core.config import PlannerConfig
 from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
-from lmrace.core.localmap_clearance import clear_widths, scan_points
+from lmrace.core.localmap_clearance import clear_corridor, scan_points
 from lmrace.core.localmap_fusion import fuse, move
 from lmrace.core.localmap_horizon import hidden_corner
 from lmrace.core.mincurv import (
@@ -492,9 +492,13 @@ class LocalTwoStage:
                     points, widths, heading = centre, ref_widths, None
                 if points.shape[0] < MIN_PATH_POINTS:
                     raise TrajoptError("local map ends at the car")
-                mapped = points.shape[0] - assumed  # < 1 when the car is past the map's end
-                if obstacles is not None and mapped > 0:
-                    widths = self._clear(points, widths, obstacles, mapped)
+                if obstacles is not None:
+                    widths = clear_corridor(
+                        points, widths, obstacles, points.shape[0] - assumed,
+                        cfg.clearance_reach, cfg.clearance_band,
+                        0.5 * cfg.path_exclusion - cfg.clearance_distance,
+                        cfg.path_exclusion + 2.0 * REPAIR_MARGIN,
+                    )  # fmt: skip
                 result = self._solve(points, widths, heading)
                 speeds, t_plan = self._profile(result.points, speed, result.kappa)
                 return LocalPlan(
@@ -516,29 +520,6 @@ class LocalTwoStage:
         self._count("fallback_stop")
         stop = np.array([[0.0, 0.0], [cfg.min_fallback_length, 0.0]])
         return LocalPlan(local_map, stop, np.zeros(2), "stop")
-
-    def _clear(
-        self, points: np.ndarray, widths: np.ndarray, obstacles: np.ndarray, mapped: int
-    ) -> np.ndarray:
-        """The widths capped by the scan points beside the first ``mapped`` nodes (those
-        after them are the hidden corner, an assumed arc whose widths are assumed too).
-
-        A capped corridor may lie wholly on one side of the reference (a tip near the
-        centre line pushes the path past it), but it keeps the room the QP needs: where
-        the capped half-widths add up to less than the exclusion plus 2 ``REPAIR_MARGIN``,
-        the cuts at that node are given back in proportion until they do (all of them
-        when the mapped corridor itself was that narrow)."""
-        cfg = self.config
-        capped = widths.copy()
-        capped[:mapped] = clear_widths(
-            points[:mapped], widths[:mapped], obstacles, cfg.clearance_reach,
-            cfg.clearance_band, 0.5 * cfg.path_exclusion - cfg.clearance_distance,
-        )  # fmt: skip
-        short = cfg.path_exclusion + 2.0 * REPAIR_MARGIN - capped.sum(axis=1)
-        cut = widths - capped
-        total = cut.sum(axis=1)
-        back = np.where(short > 0.0, np.minimum(short / np.maximum(total, 1e-12), 1.0), 0.0)
-        return capped + cut * back[:, None]
 
     def _solve(
         self, points: np.ndarray, widths: np.ndarray, heading: float | None
