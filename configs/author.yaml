@@ -12,7 +12,8 @@ planners:
   local-two-stage:
     end_speed: free           # the end of the visible map assumed drivable at v_max (8 m/s)
     start_anchor: centreline  # the path pinned to the first local centre point, behind the car
-    steer_cap_accel: 0.0      # no steering speed cap
+    steer_cap_accel: 0.0      # no steering speed cap ...
+    steer_cap_share: null     # ... at any friction
     lookahead_const: 0.3      # pure-pursuit lookahead 0.3 + 1.6 v / 8 m
     lookahead_speed: 0.2
     consistency_weight: 0.0   # every path planned afresh, with no pull to the previous one
@@ -21,6 +22,7 @@ planners:
     speed_filter: 0.0         # the speed command as planned, step by step
     hidden_corner: 0.0        # the line planned on the visible map alone
     clearance_reach: 0.0      # the corridor as the map's normals measure it
+    qp_retries: 0             # a failed QP falls back at once, unrepaired
     localmap:
       wall_choice: first_last   # first candidate wall on the right, last on the left
       arclength_window: 1       # raw chord lengths (noise inflates the walls' length)

@@ -74,6 +74,18 @@ def test_lookahead_clamps_at_the_end_of_open_paths() -> None:
     assert point == pytest.approx([5.0, 0.0]) and j == 24 and t == 1.0
 
 
+def test_lookahead_exit_far_along_short_segments() -> None:
+    """The walk takes the exit root wherever it lies beyond the nearest segment, from its
+    start (t = 0) on every later segment: a 10 m segment, then 0.1 m ones turning 60°."""
+    u = 0.1 * np.arange(1, 31)
+    path = np.vstack([[0.0, 0.0], [10.0, 0.0], np.c_[10.0 + 0.5 * u, np.sqrt(0.75) * u]])
+    car = np.array([9.9, 0.0])
+    i, t, _ = nearest_point(path, car, False)
+    point, j, _ = lookahead_point(path, car, False, i, t, 0.95)
+    assert (i, j) == (0, 9)
+    assert np.hypot(*(point - car)) == pytest.approx(0.95)
+
+
 def test_off_path_car_uses_the_point_along_the_path() -> None:
     x = np.linspace(0.0, 10.0, 51)
     path = np.c_[x, np.zeros_like(x)]

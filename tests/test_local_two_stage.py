@@ -194,16 +194,58 @@ def test_consistency_term_steadies_the_path_from_scan_to_scan():
 
 
 def test_speed_command_is_held_near_the_car_and_filtered():
+    """On a straight the rising command (v_max) passes at once but is held within the
+    headroom; a filtered rise (speed_filter_rise=None) starts from the measured speed."""
     p = planner()
     speeds = [p.plan(ScanObservation(corridor_scan(), 2.0)).speed for _ in range(12)]
     cfg = p.config
     held = 2.0 + cfg.a_machine * cfg.speed_headroom
     assert all(v <= held + 1e-9 for v in speeds)
+    assert speeds[0] == pytest.approx(held, abs=0.02)  # nearly straight: ~full headroom
+    filtered = planner("planner.speed_filter_rise=null")
+    first = filtered.plan(ScanObservation(corridor_scan(), 2.0)).speed
     gain = p.period / (cfg.speed_filter + p.period)
-    assert speeds[0] == pytest.approx(2.0 + gain * (8.0 - 2.0))  # from the measured speed
-    assert speeds[-1] == pytest.approx(held)
+    assert first == pytest.approx(2.0 + gain * (8.0 - 2.0))  # from the measured speed
     free = planner("planner.speed_filter=0", "planner.speed_headroom=0")
     assert free.plan(ScanObservation(corridor_scan(), 2.0)).speed == pytest.approx(8.0)
+
+
+def test_a_falling_command_is_filtered_and_a_turn_shrinks_the_headroom():
+    p = planner()
+    cfg = p.config
+    before = p.plan(ScanObservation(corridor_scan(), 2.0)).speed
+    gain = p.period / (cfg.speed_filter + p.period)
+    assert p._shape_speed(0.0, 2.0) == pytest.approx(before - gain * before)  # braking
+    grip = cfg.steer_cap_of(cfg.steer_cap_accel)  # headroom_grip None: the steering cap's
+    half = math.atan(0.5 * grip * cfg.wheelbase / 4.0**2)  # v²tan δ / L = grip / 2 at 4 m/s
+    assert p._shape_speed(8.0, 4.0, half) == pytest.approx(
+        4.0 + 0.5 * cfg.a_machine * cfg.speed_headroom
+    )
+    assert p._shape_speed(8.0, 4.0, 2.0 * half) <= 4.0  # at the grip: no acceleration
+    off = planner("planner.headroom_grip=0")
+    assert off._shape_speed(8.0, 4.0, half) == pytest.approx(
+        4.0 + cfg.a_machine * cfg.speed_headroom
+    )
+
+
+def test_the_steering_cap_reads_the_steering_before_its_clip():
+    """A path that turns tighter than the car can steer: the cap on the asked-for steering
+    slows the car below the cap of the clipped command (steer_cap_unclipped=false)."""
+    from lmrace.core.control import steer_speed_cap
+    from lmrace.core.localmap import LocalMap
+    from lmrace.core.planners.local_two_stage import LocalPlan
+
+    u = np.linspace(0.0, np.pi, 30)  # a U-turn of radius 0.3 m, 0.2 m ahead
+    path = np.vstack([[[0.0, 0.0]], np.c_[0.2 + 0.3 * np.sin(u), 0.3 - 0.3 * np.cos(u)]])
+    plan = LocalPlan(LocalMap.empty("test"), path, np.full(path.shape[0], 6.0), "raceline")
+    free = ("planner.speed_filter=0", "planner.speed_headroom=0")
+    asked, clipped = planner(*free), planner(*free, "planner.steer_cap_unclipped=false")
+    a, c = asked.track(plan, 3.0), clipped.track(plan, 3.0)
+    cfg = asked.config
+    assert a.steer == c.steer == pytest.approx(cfg.max_steer)
+    cap = cfg.steer_cap_of(cfg.steer_cap_accel)
+    assert c.speed == pytest.approx(steer_speed_cap(cfg.max_steer, cap, cfg.wheelbase))
+    assert a.speed < 0.9 * c.speed
 
 
 def test_daqp_and_osqp_plan_the_same_path():

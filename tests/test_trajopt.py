@@ -11,6 +11,7 @@ import pytest
 
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import free_widths
+from lmrace.core.mincurv import cut_crossings
 from lmrace.core.mincurv.spline import _layout
 from lmrace.core.track import Track
 from lmrace.core.trajopt import (
@@ -227,6 +228,28 @@ def test_crossed_normals_report_indices() -> None:
     assert err.value.indices.size > 0 and err.value.pairs.shape[1] == 2
 
 
+def test_crossed_normals_are_cut_on_the_inside_only() -> None:
+    """A left bend of radius 0.8 m in a ±1.2 m corridor: the left normals meet near the
+    bend's centre, so the crossings lie left (inside); the cut keeps every right width and
+    ends the left corridor short of the crossing, after which the QP solves."""
+    th = np.linspace(-0.5 * np.pi, 0.5 * np.pi, 16)
+    pts = np.c_[0.8 * np.cos(th), 0.8 + 0.8 * np.sin(th)]  # from (0, 0), turning left
+    widths = np.full((16, 2), 1.2)
+    params = MinCurvParams(vehicle_width=0.5)
+    with pytest.raises(CrossedNormalsError) as err:
+        min_curvature(pts, widths, closed=False, params=params)
+    off = err.value.offsets
+    assert off is not None and off.shape == err.value.pairs.shape
+    assert np.all(off > 0.5) and np.all(off < 0.95)  # left, near the centre (0.8 m)
+    cut = cut_crossings(widths, err.value, 0.5, 0.8, floor=0.3)
+    assert np.array_equal(cut[:, 0], widths[:, 0])
+    crossed = np.unique(err.value.pairs)
+    assert np.all(cut[crossed, 1] < 0.25 + 0.8 * 0.95)
+    assert np.all(cut[crossed, 1] >= 0.3)
+    res = min_curvature(pts, cut, closed=False, params=params)
+    assert np.all(res.alpha <= cut[:, 1] - 0.25 + 1e-6)
+
+
 @pytest.mark.parametrize("backend", ["daqp", "osqp", "clarabel", "cvxpy-clarabel"])
 def test_impossible_curvature_bound_is_infeasible(backend: str) -> None:
     pts, _ = ring(3.0, spacing=0.3)
@@ -358,6 +381,17 @@ def test_numerical_curvature_of_a_circle() -> None:
     assert np.allclose(kappa, 0.2, atol=2e-3)
     tangent = np.arctan2(pts[:, 0], -pts[:, 1])
     assert np.allclose(np.angle(np.exp(1j * (psi - tangent))), 0.0, atol=1e-6)
+
+
+def test_numerical_curvature_of_an_open_arc() -> None:
+    """Open: the chords are clipped at the ends, so the interior reads 1/R exactly and the
+    one-sided ends still see the arc's turn, with the heading of the chords."""
+    u = np.linspace(0.0, 2.0, 41)
+    pts = 4.0 * np.c_[np.sin(u), 1.0 - np.cos(u)]  # radius 4 m, turning left from +x
+    psi, kappa = numerical_heading_curvature(pts, False, psi_window=0.4, kappa_window=0.8)
+    assert np.allclose(kappa[6:-6], 0.25, atol=1e-4)
+    assert np.all(kappa > 0.1) and np.all(np.isfinite(kappa))
+    assert np.allclose(psi[3:-3], u[3:-3], atol=2e-3)
 
 
 def test_aut_raceline(aut: Track) -> None:

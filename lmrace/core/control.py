@@ -54,6 +54,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
+from lmrace.core.localmap_geometry import nearest_on_segments
 
 __all__ = [
     "PurePursuit",
@@ -61,6 +64,7 @@ __all__ = [
     "clip_steer",
     "lookahead_point",
     "nearest_point",
+    "path_segments",
     "pure_pursuit_steer",
     "pursuit_steer",
     "speed_at",
@@ -103,7 +107,7 @@ class PurePursuitParams:
 
 
 @dataclass(frozen=True)
-class _Segments:
+class Segments:
     """Segment start points (S, 2), directions (S, 2), squared lengths and lengths (S,)."""
 
     start: np.ndarray
@@ -113,14 +117,16 @@ class _Segments:
     closed: bool
 
 
-def _segments(path: np.ndarray, closed: bool) -> _Segments:
+def path_segments(path: np.ndarray, closed: bool) -> Segments:
+    """The segments of an (N, 2) polyline, for the ``segs`` argument of the functions below
+    when several of them run on the same path."""
     p = np.ascontiguousarray(path, dtype=float)
     if closed:
         start, direction = p, np.roll(p, -1, axis=0) - p
     else:
         start, direction = p[:-1], p[1:] - p[:-1]
     len2 = np.einsum("ij,ij->i", direction, direction)
-    return _Segments(start, direction, len2, np.sqrt(len2), closed)
+    return Segments(start, direction, len2, np.sqrt(len2), closed)
 
 
 def nearest_point(
@@ -128,7 +134,7 @@ def nearest_point(
     position: np.ndarray,
     closed: bool,
     segments: np.ndarray | None = None,
-    _seg: _Segments | None = None,
+    segs: Segments | None = None,
 ) -> tuple[int, float, float]:
     """The closest point of the polyline to ``position``.
 
@@ -141,17 +147,14 @@ def nearest_point(
     Returns:
         (i, t, distance): segment index, parameter in [0, 1] and distance (m).
     """
-    seg = _seg or _segments(path, closed)
+    seg = segs or path_segments(path, closed)
     start, direction, len2 = seg.start, seg.direction, seg.len2
     if segments is not None:
         start, direction, len2 = start[segments], direction[segments], len2[segments]
-    rel = np.asarray(position, dtype=float) - start
-    t = np.clip(np.einsum("ij,ij->i", rel, direction) / np.where(len2 > 0, len2, 1.0), 0.0, 1.0)
-    off = rel - t[:, None] * direction
-    d2 = np.einsum("ij,ij->i", off, off)
-    k = int(np.argmin(d2))
+    pos = np.asarray(position, dtype=float)
+    k, t, d2 = nearest_on_segments(start, direction, len2, float(pos[0]), float(pos[1]))
     i = int(segments[k]) if segments is not None else k
-    return i, float(t[k]), float(np.sqrt(d2[k]))
+    return i, t, math.sqrt(d2)
 
 
 def lookahead_point(
@@ -161,7 +164,7 @@ def lookahead_point(
     index: int,
     t: float,
     distance: float,
-    _seg: _Segments | None = None,
+    segs: Segments | None = None,
 ) -> tuple[np.ndarray, int, float]:
     """Where the circle of radius ``distance`` around ``position`` leaves the path.
 
@@ -171,57 +174,55 @@ def lookahead_point(
     Returns:
         (point, i, t): the (2,) lookahead point and its segment index and parameter.
     """
-    seg = _seg or _segments(path, closed)
-    start, direction = seg.start, seg.direction
-    n_seg = start.shape[0]
+    seg = segs or path_segments(path, closed)
     c = np.asarray(position, dtype=float)
-    mean_len = float(seg.length[index])
-    span = int(np.ceil(2.0 * distance / max(mean_len, 1e-9))) + 2
-    if closed:
-        idx = (index + np.arange(min(span, n_seg))) % n_seg
-    else:
-        idx = np.arange(index, min(index + span, n_seg))
-    scanned = 0
-    while True:
-        scanned += idx.size
-        p0, d = start[idx], direction[idx]
-        rel = p0 - c
-        a = seg.len2[idx]
-        b = np.einsum("ij,ij->i", d, rel)
-        e = np.einsum("ij,ij->i", rel, rel) - distance * distance
-        disc = b * b - a * e
-        with np.errstate(invalid="ignore", divide="ignore"):
-            root = (-b + np.sqrt(np.maximum(disc, 0.0))) / np.where(a > 0, a, 1.0)
-        lo = np.zeros(idx.size)
-        lo[0] = t
-        ok = (disc >= 0.0) & (a > 0) & (root >= lo) & (root <= 1.0)
-        if np.any(ok):
-            k = int(np.argmax(ok))
-            tk = float(root[k])
-            return p0[k] + tk * d[k], int(idx[k]), tk
-        covered = scanned >= n_seg if closed else idx[-1] >= n_seg - 1
-        if covered:
-            break
-        more = np.arange(idx[-1] + 1, idx[-1] + 1 + span)
-        idx = more % n_seg if closed else more[more < n_seg]
-        if idx.size == 0:
-            break
-    return _along(seg, index, t, distance)
+    x, y, i, tk = _lookahead_kernel(
+        seg.start, seg.direction, seg.len2, seg.length, closed, index, t,
+        float(c[0]), float(c[1]), distance,
+    )  # fmt: skip
+    return np.array([x, y]), i, tk
 
 
-def _along(seg: _Segments, index: int, t: float, distance: float) -> tuple[np.ndarray, int, float]:
-    """The point ``distance`` metres along the path from (index, t), clamped when open."""
-    start, direction, lengths, closed = seg.start, seg.direction, seg.length, seg.closed
+@njit(cache=True)
+def _lookahead_kernel(
+    start: np.ndarray,
+    direction: np.ndarray,
+    len2: np.ndarray,
+    length: np.ndarray,
+    closed: bool,
+    index: int,
+    t: float,
+    cx: float,
+    cy: float,
+    distance: float,
+) -> tuple[float, float, int, float]:
+    """Step 2: (x, y, i, t) of the exit root, walking the segments from (index, t) once
+    (around a closed path, to the end of an open one); else the point ``distance`` along
+    the path from (index, t), clamped at an open end."""
     n_seg = start.shape[0]
-    remaining = distance + t * lengths[index]
+    count = n_seg if closed else n_seg - index
+    for j in range(count):
+        i = (index + j) % n_seg
+        rx, ry = start[i, 0] - cx, start[i, 1] - cy
+        dx, dy = direction[i, 0], direction[i, 1]
+        a = len2[i]
+        b = dx * rx + dy * ry
+        e = rx * rx + ry * ry - distance * distance
+        disc = b * b - a * e
+        if disc < 0.0 or not a > 0.0:
+            continue
+        root = (-b + math.sqrt(disc)) / a
+        if (t if j == 0 else 0.0) <= root <= 1.0:
+            return start[i, 0] + root * dx, start[i, 1] + root * dy, i, root
+    remaining = distance + t * length[index]
     i = index
     for _ in range(n_seg):
-        if remaining <= lengths[i] or (not closed and i == n_seg - 1):
-            tt = min(remaining / lengths[i], 1.0) if lengths[i] > 0 else 0.0
-            return start[i] + tt * direction[i], i, tt
-        remaining -= lengths[i]
+        if remaining <= length[i] or (not closed and i == n_seg - 1):
+            tt = min(remaining / length[i], 1.0) if length[i] > 0 else 0.0
+            return start[i, 0] + tt * direction[i, 0], start[i, 1] + tt * direction[i, 1], i, tt
+        remaining -= length[i]
         i = (i + 1) % n_seg
-    return start[i].copy(), i, 0.0
+    return start[i, 0], start[i, 1], i, 0.0
 
 
 def pure_pursuit_steer(pose: np.ndarray, point: np.ndarray, wheelbase: float) -> float:
@@ -250,7 +251,7 @@ def pursuit_steer(
     distance: float,
     wheelbase: float,
     max_steer: float | None,
-    _seg: _Segments | None = None,
+    segs: Segments | None = None,
 ) -> tuple[float, np.ndarray]:
     """Steps 2-3: the clipped pure-pursuit steering for the car at ``pose`` on ``path``.
 
@@ -267,7 +268,7 @@ def pursuit_steer(
         (steering angle (rad), the (2,) lookahead point).
     """
     i, t = nearest
-    point, _, _ = lookahead_point(path, pose[:2], closed, i, t, distance, _seg)
+    point, _, _ = lookahead_point(path, pose[:2], closed, i, t, distance, segs)
     steer = pure_pursuit_steer(pose, point, wheelbase)
     return clip_steer(steer, max_steer), point
 
@@ -311,7 +312,7 @@ class PurePursuit:
             raise ValueError("speeds must have one value per path point")
         self.params = params or PurePursuitParams()
         self.closed = closed
-        self._seg = _segments(self.path, closed)
+        self._seg = path_segments(self.path, closed)
         self._s = np.concatenate([[0.0], np.cumsum(self._seg.length)])  # node arc lengths
         self._n_seg = self._seg.start.shape[0]
         mean_len = float(np.mean(self._seg.length))

@@ -1,5 +1,6 @@
-"""Compiled polyline kernels of the local-map extraction (:mod:`lmrace.core.localmap`)
-and of the local planner's consistency term (:mod:`lmrace.core.mincurv.prior`).
+"""Compiled polyline kernels of the local-map extraction (:mod:`lmrace.core.localmap`),
+of the local planner's consistency term (:mod:`lmrace.core.mincurv.prior`) and anchoring
+(:func:`lmrace.core.mincurv.anchor_reference`), and of pure pursuit's nearest point.
 
 Each kernel is a loop over a few hundred points at most; compiled with numba
 (``cache=True``) it replaces a chain of small numpy calls whose fixed overhead dominated
@@ -15,6 +16,7 @@ __all__ = [
     "left_normals",
     "nearest_crossing",
     "nearest_indices",
+    "nearest_on_segments",
     "ray_hits",
     "resample_wall",
     "split_candidates",
@@ -22,6 +24,26 @@ __all__ = [
 
 EPS = 1e-9
 """Lengths and cross products below this are treated as zero (m or m^2)."""
+
+
+@njit(cache=True)
+def nearest_on_segments(
+    start: np.ndarray, direction: np.ndarray, len2: np.ndarray, px: float, py: float
+) -> tuple[int, float, float]:
+    """The projection of the point (px, py) closest to it over segments p_k + t d_k:
+    t_k = clip((c - p_k)·d_k / |d_k|², 0, 1); returns (k, t_k, squared distance) of the
+    first closest one. ``start``, ``direction``: (S, 2) (m); ``len2``: (S,) |d_k|² (m²)."""
+    best_k, best_t, best_d2 = 0, 0.0, np.inf
+    for k in range(start.shape[0]):
+        rx, ry = px - start[k, 0], py - start[k, 1]
+        dx, dy = direction[k, 0], direction[k, 1]
+        t = (rx * dx + ry * dy) / (len2[k] if len2[k] > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        ox, oy = rx - t * dx, ry - t * dy
+        d2 = ox * ox + oy * oy
+        if d2 < best_d2:
+            best_k, best_t, best_d2 = k, t, d2
+    return best_k, best_t, best_d2
 
 
 @njit(cache=True)

@@ -45,11 +45,13 @@ planner (:func:`compute_raceline`), in the project's terms:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
 import numpy as np
+from numba import njit
 
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import free_widths
@@ -282,33 +284,43 @@ def numerical_heading_curvature(
     Returns:
         (psi, kappa), each (N,): heading from +x (rad) and curvature (1/m).
     """
-    p = np.asarray(points, dtype=float)
-    n = p.shape[0]
+    p = np.ascontiguousarray(points, dtype=float)
     seg = np.diff(np.vstack([p, p[:1]]) if closed else p, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
     s = np.concatenate([[0.0], np.cumsum(seg_len)])
-    total = s[-1]
     spacing = float(np.mean(seg_len))
     k_psi = max(int(round(psi_window / spacing)), 1)
     k_kap = max(int(round(kappa_window / spacing)), 1)
-    idx = np.arange(n)
+    return _chord_heading_curvature(p, s, closed, k_psi, k_kap)
 
-    def shifted(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+
+@njit(cache=True)
+def _chord_heading_curvature(
+    p: np.ndarray, s: np.ndarray, closed: bool, k_psi: int, k_kap: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The chords of :func:`numerical_heading_curvature` over ``k_psi`` and ``k_kap`` nodes,
+    on (N, 2) points with arc lengths ``s`` ((N + 1,) closed, the last the loop's length;
+    (N,) open)."""
+    n = p.shape[0]
+    total = s[-1]
+    psi = np.empty(n)
+    for i in range(n):
         if closed:
-            hi, lo = (idx + k) % n, (idx - k) % n
-            s_hi = s[:n][hi] + np.where(idx + k >= n, total, 0.0)
-            s_lo = s[:n][lo] - np.where(idx - k < 0, total, 0.0)
+            hi, lo = (i + k_psi) % n, (i - k_psi) % n
         else:
-            hi, lo = np.minimum(idx + k, n - 1), np.maximum(idx - k, 0)
+            hi, lo = min(i + k_psi, n - 1), max(i - k_psi, 0)
+        psi[i] = math.atan2(p[hi, 1] - p[lo, 1], p[hi, 0] - p[lo, 0])
+    kappa = np.empty(n)
+    for i in range(n):
+        if closed:
+            hi, lo = (i + k_kap) % n, (i - k_kap) % n
+            s_hi = s[hi] + (total if i + k_kap >= n else 0.0)
+            s_lo = s[lo] - (total if i - k_kap < 0 else 0.0)
+        else:
+            hi, lo = min(i + k_kap, n - 1), max(i - k_kap, 0)
             s_hi, s_lo = s[hi], s[lo]
-        return hi, lo, s_hi, s_lo
-
-    hi, lo, _, _ = shifted(k_psi)
-    chord = p[hi] - p[lo]
-    psi = np.arctan2(chord[:, 1], chord[:, 0])
-    hi, lo, s_hi, s_lo = shifted(k_kap)
-    dpsi = np.angle(np.exp(1j * (psi[hi] - psi[lo])))
-    kappa = dpsi / (s_hi - s_lo)
+        d = psi[hi] - psi[lo]
+        kappa[i] = math.atan2(math.sin(d), math.cos(d)) / (s_hi - s_lo)
     return psi, kappa
 
 

@@ -40,6 +40,7 @@ from lmrace.core.mincurv.linearise import (
     Linearisation,
     check_normals_crossing,
     corridor_bounds,
+    cut_crossings,
     linearise,
 )
 from lmrace.core.mincurv.params import Backend, MinCurvParams
@@ -60,6 +61,7 @@ __all__ = [
     "anchor_reference",
     "check_normals_crossing",
     "corridor_bounds",
+    "cut_crossings",
     "linearise",
     "min_curvature",
     "spline_curvature",

@@ -57,6 +57,7 @@ from typing import Literal
 
 import numpy as np
 
+from lmrace.core.localmap_geometry import nearest_on_segments
 from lmrace.core.mincurv.linearise import (
     Linearisation,
     _check_normals,
@@ -159,19 +160,16 @@ def anchor_reference(
     wid = np.asarray(widths, dtype=float)
     car = np.asarray(position, dtype=float)
     seg = pts[1:] - pts[:-1]
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    rel = car[None, :] - pts[:-1]
-    t = np.clip((rel * seg).sum(axis=1) / seg_len**2, 0.0, 1.0)
-    proj = pts[:-1] + t[:, None] * seg
-    dist = np.hypot(*(proj - car[None, :]).T)
-    i = int(np.argmin(dist))
+    len2 = seg[:, 0] ** 2 + seg[:, 1] ** 2
+    seg_len = np.sqrt(len2)
+    i, t, _ = nearest_on_segments(pts[:-1], seg, len2, float(car[0]), float(car[1]))
     s_nodes = np.concatenate([[0.0], np.cumsum(seg_len)])
-    s_car = s_nodes[i] + t[i] * seg_len[i]
+    s_car = s_nodes[i] + t * seg_len[i]
     gap = 0.5 * float(np.mean(seg_len)) if min_gap is None else min_gap
     keep = s_nodes > s_car + gap
-    tang = seg[i] / seg_len[i]
-    d = float(tang[0] * rel[i, 1] - tang[1] * rel[i, 0])
-    w_car = wid[i] + t[i] * (wid[i + 1] - wid[i]) + np.array([d, -d])
+    rel = car - pts[i]
+    d = float(seg[i, 0] * rel[1] - seg[i, 1] * rel[0]) / seg_len[i]
+    w_car = wid[i] + t * (wid[i + 1] - wid[i]) + np.array([d, -d])
     return np.vstack([car[None, :], pts[keep]]), np.vstack([w_car[None, :], wid[keep]])
 
 

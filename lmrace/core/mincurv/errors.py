@@ -50,10 +50,13 @@ class CrossedNormalsError(TrajoptError):
     Attributes:
         indices: (k,) node indices whose corridor segment crosses a later one's.
         pairs: (k, 2) the crossing pairs (i, j).
+        offsets: (k, 2) where they cross, as the offsets along the normals of i and of j
+            (m, > 0 on the side the normals point to), or None if not measured.
     """
 
-    def __init__(self, pairs: np.ndarray) -> None:
+    def __init__(self, pairs: np.ndarray, offsets: np.ndarray | None = None) -> None:
         self.pairs = np.asarray(pairs, dtype=int).reshape(-1, 2)
+        self.offsets = None if offsets is None else np.asarray(offsets, dtype=float).reshape(-1, 2)
         self.indices = np.unique(self.pairs[:, 0])
         shown = ", ".join(f"{i}-{j}" for i, j in self.pairs[:10])
         more = " ..." if len(self.pairs) > 10 else ""

@@ -54,7 +54,13 @@ from lmrace.core.mincurv.spline import (
     _sigma,
 )
 
-__all__ = ["Linearisation", "check_normals_crossing", "corridor_bounds", "linearise"]
+__all__ = [
+    "Linearisation",
+    "check_normals_crossing",
+    "corridor_bounds",
+    "cut_crossings",
+    "linearise",
+]
 
 
 def corridor_bounds(
@@ -92,10 +98,14 @@ def corridor_bounds(
 
 
 @njit(cache=True)
-def _crossing_pairs(a: np.ndarray, b: np.ndarray, closed: bool, horizon: int) -> np.ndarray:
-    """(k, 2) index pairs (i, j), j - i in 1..horizon, whose segments a-b cross strictly."""
+def _crossing_pairs(
+    a: np.ndarray, b: np.ndarray, closed: bool, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 2) index pairs (i, j), j - i in 1..horizon, whose segments a-b cross strictly,
+    and (k, 2) the parameters (u_i, u_j) in (0, 1) of the crossing along each, from a."""
     n = a.shape[0]
     out = np.empty((n * horizon, 2), dtype=np.int64)
+    where = np.empty((n * horizon, 2))
     count = 0
     for i in range(n):
         p1x, p1y, p2x, p2y = a[i, 0], a[i, 1], b[i, 0], b[i, 1]
@@ -119,8 +129,10 @@ def _crossing_pairs(a: np.ndarray, b: np.ndarray, closed: bool, horizon: int) ->
             if d3 * d4 < 0.0:
                 out[count, 0] = i
                 out[count, 1] = j
+                where[count, 0] = d3 / (d3 - d4)
+                where[count, 1] = d1 / (d1 - d2)
                 count += 1
-    return out[:count]
+    return out[:count], where[:count]
 
 
 def check_normals_crossing(
@@ -138,9 +150,35 @@ def check_normals_crossing(
     """
     a = np.ascontiguousarray(points + lb[:, None] * normals)
     b = np.ascontiguousarray(points + ub[:, None] * normals)
-    pairs = _crossing_pairs(a, b, closed, int(min(horizon, points.shape[0] - 1)))
+    pairs, where = _crossing_pairs(a, b, closed, int(min(horizon, points.shape[0] - 1)))
     if pairs.shape[0]:
-        raise CrossedNormalsError(pairs)
+        offsets = lb[pairs] + where * (ub[pairs] - lb[pairs])
+        raise CrossedNormalsError(pairs, offsets)
+
+
+def cut_crossings(
+    widths: np.ndarray, err: CrossedNormalsError, vehicle_width: float, share: float, floor: float
+) -> np.ndarray:
+    """Widths [w_r, w_l] (N, 2) whose corridor segments no longer reach where they crossed.
+
+    Corridor segments cross on the inside of a bend tighter than the corridor is wide, at
+    offset o along each node's left normal (``err.offsets``). Each node of a crossing pair
+    keeps its corridor on the other side, and on the crossing's side ends at ``share`` |o|
+    (share < 1, so short of the crossing): w = min(w, h + share |o|) with h the half
+    vehicle, at least ``floor`` (m). The outside of the bend, where the racing line goes
+    wide, is untouched. Without measured offsets both sides of the nodes from the first to
+    the last of the pairs are narrowed halfway to ``floor``.
+    """
+    out = np.array(widths, dtype=float)
+    if err.offsets is None:
+        lo, hi = int(err.pairs.min()), int(err.pairs.max())
+        out[lo : hi + 1] = np.maximum(0.5 * (out[lo : hi + 1] + floor), floor)
+        return out
+    nodes, offsets = err.pairs.ravel(), err.offsets.ravel()
+    side = (offsets > 0).astype(int)  # left normals: o < 0 lies right (column 0)
+    cut = np.maximum(0.5 * vehicle_width + share * np.abs(offsets), floor)
+    np.minimum.at(out, (nodes, side), cut)
+    return out
 
 
 def _check_normals(points: np.ndarray, normals: np.ndarray, side: str, closed: bool) -> np.ndarray:

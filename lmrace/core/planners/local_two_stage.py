@@ -22,10 +22,11 @@ Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw 
    with friction ``mu``, ending at the **end speed** of the map (below).
 4. **Pure pursuit** on the path from the car, lookahead l_d = l_c + l_s v_0. The speed
    command is the profile a preview distance l_p + t_p v_0 ahead of the car, capped by the
-   steering speed cap √(a L / tan|δ|) (the car may be off the path and must be able to
-   drive the arc it is commanded), held within v_0 + a_machine ``speed_headroom`` of the
-   measured speed, and passed through a first-order filter of time constant
-   ``speed_filter`` (below).
+   steering speed cap √(a L / tan|δ|) on the steering δ pure pursuit asks for before the
+   ``max_steer`` clip (the car may be off the path and must be able to drive the arc it
+   needs), passed through a first-order filter of time constant ``speed_filter`` when it
+   falls (below), and held within v_0 + a_h ``speed_headroom`` of the measured speed,
+   with a_h = a_machine max(1 - v_0² tan|δ| / (L a), 0) what the turn leaves of the grip.
 
 End speed of the visible map (``end_speed``)
 --------------------------------------------
@@ -91,6 +92,10 @@ command change per step):
   of the car's speed loop, which cannot follow it anyway: ``speed_filter`` removes it
   from the command (a first-order filter; it delays a braking command by about its time
   constant, which the profile's braking at μ a_x,max, well below the tyres' limit, covers).
+  A rising command passes at once (``speed_filter_rise``): filtered, it delayed every
+  corner exit; the headroom bounds it, and its acceleration shrinks with the lateral
+  acceleration of the arc the car steers (``headroom_grip``), so the car accelerates out
+  of a corner as it unwinds the steering, not at full power while still turning.
 
 Curvature for the speed profile
 -------------------------------
@@ -122,7 +127,13 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from lmrace.core.config import PlannerConfig
-from lmrace.core.control import nearest_point, pursuit_steer, steer_speed_cap
+from lmrace.core.control import (
+    clip_steer,
+    nearest_point,
+    path_segments,
+    pursuit_steer,
+    steer_speed_cap,
+)
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
 from lmrace.core.localmap_clearance import clear_corridor, scan_points
 from lmrace.core.localmap_fusion import fuse, move
@@ -135,6 +146,7 @@ from lmrace.core.mincurv import (
     MinCurvSolver,
     TrajoptError,
     anchor_reference,
+    cut_crossings,
 )
 from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
 from lmrace.core.speed import SteerCapLimits, speed_profile
@@ -149,6 +161,9 @@ TURN_WINDOW = 2.0
 
 REPAIR_MARGIN = 0.05
 """A corridor narrowed by a repair keeps at least this half-width beyond the exclusion (m)."""
+
+REPAIR_SHARE = 0.8
+"""Crossed corridor segments are cut to this share of their offset to the crossing (-)."""
 
 PLANNER_LOCALMAP = LocalMapParams(w_max=3.0, width_source="measured")
 """The planner's local-map thresholds: Algorithm 1's defaults except that the unseen wall
@@ -209,18 +224,38 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Centre-line nodes closer than this ahead of the car are dropped when the car is
     prepended, leaving the path room to turn from the car's heading (m)."""
     steer_cap_accel: float = 9.5
-    """Lateral acceleration of the steering speed cap v <= sqrt(a L / tan|delta|) (m/s^2;
-    0 = off). The car may be off the path (joining it, or on the far side of a hairpin)
-    and must be able to drive the arc pure pursuit commands. The arc is the kinematic
-    one; the car understeers, so the lateral acceleration it really reaches at the cap is
-    lower (the author's global planner: 1.2 g = 11.77)."""
+    """Lateral acceleration of the steering speed cap v <= sqrt(a L / tan|delta|) when
+    ``steer_cap_share`` is None (m/s^2; 0 = off). The car may be off the path (joining
+    it, or on the far side of a hairpin) and must be able to drive the arc pure pursuit
+    commands. The arc is the kinematic one; the car understeers, so the lateral
+    acceleration it really reaches at the cap is lower (the author's global planner:
+    1.2 g = 11.77)."""
+    steer_cap_share: float | None = 1.6
+    """The steering cap's lateral acceleration as a share of the grip the profile assumes,
+    share · mu · ay_max (-; None: ``steer_cap_accel``): 9.52 m/s² at mu 0.7, 8.16 at 0.6, so
+    a planner told the road is slipperier also steers its arcs slower."""
+    steer_cap_unclipped: bool = True
+    """Cap on the steering pure pursuit asks for before the ``max_steer`` clip: where the
+    path turns tighter than the car can steer, it slows until the arc it can steer is the
+    one it needs (False: on the clipped command)."""
     speed_filter: float = 0.2
     """Time constant τ of the first-order filter on the speed command,
     v_k = v_k-1 + Δt / (τ + Δt) (v_raw - v_k-1) (s; 0 = off, the author's): it removes the
     scan-to-scan replanning from the command (see the module docstring)."""
+    speed_filter_rise: float | None = 0.0
+    """Time constant of the filter while the raw command is above the filtered one (s;
+    None: ``speed_filter``; 0: a rising command passes at once, within the headroom). A
+    filtered rise delays every corner exit by about τ; ``benchmarks/all_tracks.py``
+    measures what that costs on the chicanes of gbr and Montreal."""
+    headroom_grip: float | None = None
+    """Lateral grip a_g of the headroom (m/s²; None: the steering cap's lateral
+    acceleration; 0: off, a_machine): its acceleration is what the turn leaves of it,
+    a_machine max(1 - v_0² tan|δ| / (L a_g), 0) (the profile's diamond on the arc the car
+    steers), so the car accelerates out of a corner as it unwinds the steering."""
     speed_headroom: float = 0.21
-    """The speed command is at most v_0 + a_machine * speed_headroom above the measured
-    speed v_0 (s; 0 = off, the author's). The simulator's speed loop accelerates at
+    """The speed command is at most v_0 + a_h * speed_headroom, v_0 the measured speed and
+    a_h a_machine on a straight (``headroom_grip``) (s; 0 = off, the author's). The
+    simulator's speed loop accelerates at
     k_p (v_cmd - v) with 1/k_p ≈ 0.21 s, so this headroom still asks for the motor's full
     acceleration, but a command that cannot be reached within a step (the free profile's
     v_max on a straight, a steering cap relaxing as the wheel straightens) no longer jumps
@@ -288,6 +323,7 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
         "steer_cap_accel": (0.0, 100.0), "curvature_window": (0.1, 50.0),
         "min_fallback_length": (0.0, 50.0), "consistency_weight": (0.0, 100.0),
         "speed_headroom": (0.0, 10.0), "speed_filter": (0.0, 10.0),
+        "speed_filter_rise": (0.0, 10.0), "headroom_grip": (0.0, 100.0),
         "memory_tolerance": (0.01, 10.0), "hidden_corner": (0.0, 20.0),
         "hidden_corner_turn": (0.0, 3.1), "clearance_reach": (0.0, 50.0),
         "clearance_band": (0.01, 5.0), "clearance_distance": (0.0, 2.5),
@@ -316,6 +352,9 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
                         "speed_headroom", "speed_filter", "clearance_reach",
                         "clearance_distance")  # fmt: skip
         bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
+        optional = ("speed_filter_rise", "headroom_grip")
+        bad += [f"{name} must be >= 0 or None" for name in optional
+                if getattr(self, name) is not None and not getattr(self, name) >= 0]  # fmt: skip
         if bad:
             raise ValueError("; ".join(bad))
         if self.start_speed == "measured" and self.preview_const <= 0:
@@ -529,9 +568,10 @@ class LocalTwoStage:
         A pinned start heading the curvature bound cannot turn from (the car well off the
         racing line in a hairpin) makes the QP infeasible: the retry frees the heading (the
         path then starts along the chord to the next node). Corridor segments that cross
-        (a corridor wider than a tight bend's radius) are narrowed halfway towards the
-        exclusion at the nodes involved. Each repair is counted (``qp_repairs``); only a QP
-        that still fails is a failure.
+        (a corridor wider than a tight bend's radius) are cut short of where they cross,
+        on the inside of the bend only (:func:`cut_crossings`): the outside, where the
+        racing line goes wide, keeps its width. Each repair is counted (``qp_repairs``);
+        only a QP that still fails is a failure.
         """
         cfg = self.config
         prior = self._moved_previous_path() if cfg.consistency_weight > 0 else None
@@ -554,9 +594,8 @@ class LocalTwoStage:
             except CrossedNormalsError as err:
                 if attempt == cfg.qp_retries:
                     raise
-                lo, hi = int(err.pairs.min()), int(err.pairs.max())
                 floor = 0.5 * cfg.path_exclusion + REPAIR_MARGIN
-                widths[lo : hi + 1] = np.maximum(0.5 * (widths[lo : hi + 1] + floor), floor)
+                widths = cut_crossings(widths, err, cfg.path_exclusion, REPAIR_SHARE, floor)
             self.counts["qp_repairs"] += 1
         raise AssertionError("unreachable")  # pragma: no cover
 
@@ -644,33 +683,49 @@ class LocalTwoStage:
         if plan.source == "stop":
             return Action(0.0, 0.0)
         car = np.zeros(3)
-        i, t, _ = nearest_point(plan.path, car[:2], closed=False)
+        seg = path_segments(plan.path, closed=False)
+        i, t, _ = nearest_point(plan.path, car[:2], False, None, seg)
         l_d = cfg.lookahead_const + cfg.lookahead_speed * max(float(speed), 0.0)
-        steer, _ = pursuit_steer(plan.path, car, False, (i, t), l_d, cfg.wheelbase, cfg.max_steer)
-        v_cmd = self._speed_command(plan, i, t, speed)
+        asked, _ = pursuit_steer(plan.path, car, False, (i, t), l_d, cfg.wheelbase, None, seg)
+        steer = clip_steer(asked, cfg.max_steer)
+        v_cmd = self._speed_command(plan, i, t, speed, seg.length)
         cap = cfg.steer_cap_of(cfg.steer_cap_accel)
         if cap > 0:
-            v_cmd = min(v_cmd, steer_speed_cap(steer, cap, cfg.wheelbase))
-        return Action(steer, self._shape_speed(v_cmd, speed))
+            capped = asked if cfg.steer_cap_unclipped else steer
+            v_cmd = min(v_cmd, steer_speed_cap(capped, cap, cfg.wheelbase))
+        return Action(steer, self._shape_speed(v_cmd, speed, steer))
 
-    def _shape_speed(self, v_raw: float, speed: float) -> float:
+    def _shape_speed(self, v_raw: float, speed: float, steer: float = 0.0) -> float:
         """The speed command from the raw one (m/s): filtered with time constant
-        ``speed_filter`` and held within ``v_0 + a_machine * speed_headroom``; the filter
-        runs on the held value and starts from the measured speed v_0 at a lap's first step."""
+        ``speed_filter`` (``speed_filter_rise`` when it rises) and held within
+        ``v_0 + a_h * speed_headroom``, a_h the acceleration the turn at ``steer`` leaves
+        (``headroom_grip``); the filter runs on the held value and starts from the
+        measured speed v_0 at a lap's first step."""
         cfg = self.config
         v_0 = max(float(speed), 0.0)
         v_cmd = v_raw
         if cfg.speed_filter > 0:
             before = self._last_action.speed if self._previous is not None else v_0
-            v_cmd = before + self.period / (cfg.speed_filter + self.period) * (v_raw - before)
+            tau = cfg.speed_filter
+            if v_raw > before and cfg.speed_filter_rise is not None:
+                tau = cfg.speed_filter_rise
+            v_cmd = before + self.period / (tau + self.period) * (v_raw - before)
         if cfg.speed_headroom > 0:
-            v_cmd = min(v_cmd, v_0 + cfg.a_machine * cfg.speed_headroom)
+            accel = cfg.a_machine
+            grip = cfg.headroom_grip
+            if grip is None:
+                grip = cfg.steer_cap_of(cfg.steer_cap_accel)
+            if grip > 0:
+                lateral = v_0 * v_0 * math.tan(abs(steer)) / cfg.wheelbase
+                accel *= max(1.0 - lateral / grip, 0.0)
+            v_cmd = min(v_cmd, v_0 + accel * cfg.speed_headroom)
         return v_cmd
 
-    def _speed_command(self, plan: LocalPlan, i: int, t: float, speed: float) -> float:
-        """Profile speed ``preview_const + preview_speed * v`` metres ahead of the car."""
-        seg = np.diff(plan.path, axis=0)
-        ds = np.hypot(seg[:, 0], seg[:, 1])
+    def _speed_command(
+        self, plan: LocalPlan, i: int, t: float, speed: float, ds: np.ndarray
+    ) -> float:
+        """Profile speed ``preview_const + preview_speed * v`` metres ahead of the car;
+        ``ds``: (n - 1,) the path's segment lengths (m)."""
         s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
         s_car = s_nodes[i] + t * ds[i]
         cfg = self.config
