@@ -5,8 +5,8 @@
 Lap 0 of ``local-two-stage`` at mu 0.6 (``--mu``) with lmrace's defaults, then with one
 option changed at a time (the end-speed condition, the start anchor, the consistency
 term, the map memory, the hidden corner, the corridor's scan clearance, the planner's
-local-map thresholds, the speed-command filter and headroom, the lookahead, the curvature
-the profile brakes for) and with every author
+local-map thresholds, the speed-command filter and headroom, the steering cap, the QP's
+repairs, the lookahead, the curvature the profile brakes for) and with every author
 switch of ``configs/author.yaml``. Prints, per track: lap time (s), status, lateral
 acceleration p99 (m/s^2), and the mean steering (mrad) and speed (m/s) command change per
 step: what each choice buys and what it costs.
@@ -35,7 +35,12 @@ VARIANTS = {
         "planner.localmap.w_max=2.5", "planner.localmap.width_source=nominal",
     ],
     "speed_filter 0": ["planner.speed_filter=0"],
+    "speed_filter on rises too": ["planner.speed_filter_rise=null"],
     "speed_headroom 0": ["planner.speed_headroom=0"],
+    "headroom_grip 0 (full power)": ["planner.headroom_grip=0"],
+    "steering cap on clipped": ["planner.steer_cap_unclipped=false"],
+    "steering cap 9.5 at any mu": ["planner.steer_cap_share=null"],
+    "qp_retries 0": ["planner.qp_retries=0"],
     "lookahead 0.3 + 0.2 v (author)": [
         "planner.lookahead_const=0.3", "planner.lookahead_speed=0.2",
     ],

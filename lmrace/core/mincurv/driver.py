@@ -51,6 +51,7 @@ sign at every radius). On real tracks the shape term dominates and the method wo
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Literal
@@ -91,7 +92,8 @@ class MinCurvResult:
         alpha: (N,) offsets along ``normals`` relative to the *input* reference (m).
         points: (N, 2) path nodes r + α n.
         normals: (N, 2) unit left normals of the input reference (as used in pass 1).
-        kappa: (N,) exact curvature of the spline through ``points`` (1/m).
+        kappa: (N,) exact curvature of the spline through ``points`` (1/m); the linearised
+            one with ``params.exact_curvature`` False.
         kappa_lin: (N,) linearised curvature κ_ref + Eα of the last solve (1/m).
         kappa_ref: (N,) curvature of the input reference spline (1/m).
         linearisation_errors: max |κ_exact - κ_lin| after each solve (1/m).
@@ -381,8 +383,12 @@ def min_curvature(
             alpha = alpha * (k / params.iterations_min)
             kappa_lin = lin.kappa_ref + (kappa_lin - lin.kappa_ref) * (k / params.iterations_min)
         path = ref + alpha[:, None] * lin.normals
-        kappa_exact = spline_curvature(path, closed, **spline_kw)
-        errors.append(float(np.max(np.abs(kappa_exact - kappa_lin))))
+        if params.exact_curvature or params.iterations > 1:
+            kappa_exact = spline_curvature(path, closed, **spline_kw)
+            errors.append(float(np.max(np.abs(kappa_exact - kappa_lin))))
+        else:
+            kappa_exact = kappa_lin
+            errors.append(math.nan)
         total = total + alpha * np.einsum("ij,ij->i", lin.normals, first_normals)
         if k >= params.iterations or (
             k >= min(params.iterations_min, params.iterations)

@@ -40,6 +40,10 @@ class MinCurvParams:
     """How many following nodes each corridor segment is tested against (-)."""
     iterations: int = 1
     """Maximum number of QP solves with re-linearisation (1: the plain method)."""
+    exact_curvature: bool = True
+    """Evaluate the exact spline curvature of the result and its linearisation error.
+    False (one iteration only; more need the error to stop): the result's ``kappa`` is the
+    linearised κ_ref + Eα and its linearisation error NaN, one spline solve saved."""
     iterations_min: int = 3
     """Solves below this count are damped (α k / iterations_min) (-)."""
     curvature_error_allowed: float = 0.01

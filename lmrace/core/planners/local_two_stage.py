@@ -420,6 +420,7 @@ class LocalTwoStage:
             kappa_bound=config.kappa_bound,
             ridge=config.qp_ridge,
             backend=config.qp_solver,
+            exact_curvature=config.profile_curvature != "numerical",
         )
         self.speed_params = config.speed_params()
         self._beam_cos, self._beam_sin = np.cos(self.angles), np.sin(self.angles)
