@@ -117,6 +117,23 @@ def test_atomic_writers(tmp_path: Path) -> None:
     assert sorted(p.name for p in target.parent.iterdir()) == ["a.txt"]
 
 
+def test_an_interrupt_just_after_the_temporary_file_is_made_leaves_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import lmrace.core.io as io
+
+    made = io._create_empty
+
+    def made_then_interrupted(path: Path) -> None:
+        made(path)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(io, "_create_empty", made_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_text_atomic(tmp_path / "a.txt", "one\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 # --------------------------------------------------------------------------- layouts
 
 

@@ -81,8 +81,8 @@ def atomic_path(
     if make_parents:
         target.parent.mkdir(parents=True, exist_ok=True)
     tmp = temp_path_for(target)
-    _create_empty(tmp)
-    try:
+    try:  # created inside the try: an interrupt right after the creation removes it too
+        _create_empty(tmp)
         yield tmp
         if fsync:
             _fsync_file(tmp)
