@@ -222,6 +222,9 @@ def test_a_falling_command_is_filtered_and_a_turn_shrinks_the_headroom():
         4.0 + 0.5 * cfg.a_machine * cfg.speed_headroom
     )
     assert p._shape_speed(8.0, 4.0, 2.0 * half) <= 4.0  # at the grip: no acceleration
+    slow_rise = planner("planner.speed_filter_rise=0.4", "planner.speed_headroom=0")
+    first = slow_rise.plan(ScanObservation(corridor_scan(), 2.0)).speed
+    assert first == pytest.approx(2.0 + p.period / (0.4 + p.period) * (8.0 - 2.0))
     off = planner("planner.headroom_grip=0")
     assert off._shape_speed(8.0, 4.0, half) == pytest.approx(
         4.0 + cfg.a_machine * cfg.speed_headroom

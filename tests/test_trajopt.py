@@ -197,6 +197,20 @@ def test_iterations_reduce_the_linearisation_error() -> None:
     assert np.all(many.alpha >= many.lower - 1e-3) and np.all(many.alpha <= many.upper + 1e-3)
 
 
+def test_exact_curvature_off_returns_the_same_path_with_the_linearised_curvature() -> None:
+    """exact_curvature=False skips only the result's spline curvature (one iteration); with
+    more iterations the error still steers them, so it is evaluated anyway."""
+    pts = chicane(n=41, amplitude=1.5, length=14.0)
+    widths = np.full((pts.shape[0], 2), 0.5)
+    exact = min_curvature(pts, widths, closed=False, params=MinCurvParams())
+    lin = min_curvature(pts, widths, closed=False, params=MinCurvParams(exact_curvature=False))
+    assert np.array_equal(lin.points, exact.points)
+    assert np.array_equal(lin.kappa, exact.kappa_lin) and not np.array_equal(lin.kappa, exact.kappa)
+    assert lin.iterations == 1 and np.isnan(lin.linearisation_error)
+    many = MinCurvParams(exact_curvature=False, iterations=3)
+    assert np.isfinite(min_curvature(pts, widths, closed=False, params=many).linearisation_error)
+
+
 def test_anchor_reference_prepends_the_car() -> None:
     pts = np.c_[np.linspace(-0.9, 10.0, 28), np.full(28, 0.2)]
     widths = np.full((28, 2), HALF_WIDTH)
@@ -392,6 +406,13 @@ def test_numerical_curvature_of_an_open_arc() -> None:
     assert np.allclose(kappa[6:-6], 0.25, atol=1e-4)
     assert np.all(kappa > 0.1) and np.all(np.isfinite(kappa))
     assert np.allclose(psi[3:-3], u[3:-3], atol=2e-3)
+
+
+def test_numerical_curvature_of_repeated_points_does_not_raise() -> None:
+    """A zero chord gives a non-finite curvature, as numpy's division does, not an error."""
+    pts = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    _, kappa = numerical_heading_curvature(pts, False, psi_window=0.1, kappa_window=0.1)
+    assert kappa.shape == (3,) and not np.all(np.isfinite(kappa))
 
 
 def test_aut_raceline(aut: Track) -> None:

@@ -57,7 +57,9 @@ class Knob:
 TWO_STAGE_ON_GRIP = ("planner.steer_cap_share=0.75",)
 """The two-stage planners on saturating tyres: arcs pure pursuit steers tighter than the
 path (joining it, correcting an error) are driven at 0.75 of the assumed lateral grip,
-measured on the kinematic arc (the car understeers, so it really drives them gentler)."""
+measured on the kinematic arc (the car understeers, so it really drives them gentler).
+The local planner's speed headroom takes the same grip (``headroom_grip`` None): it
+accelerates with what a turn leaves of it."""
 
 LOCAL_ON_GRIP = (*TWO_STAGE_ON_GRIP, "planner.hidden_corner=4.0")
 """The local planner on saturating tyres also plans its line as if the corner its map

@@ -294,7 +294,7 @@ def numerical_heading_curvature(
     return _chord_heading_curvature(p, s, closed, k_psi, k_kap)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chord_heading_curvature(
     p: np.ndarray, s: np.ndarray, closed: bool, k_psi: int, k_kap: int
 ) -> tuple[np.ndarray, np.ndarray]:

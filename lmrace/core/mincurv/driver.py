@@ -93,7 +93,7 @@ class MinCurvResult:
         points: (N, 2) path nodes r + α n.
         normals: (N, 2) unit left normals of the input reference (as used in pass 1).
         kappa: (N,) exact curvature of the spline through ``points`` (1/m); the linearised
-            one with ``params.exact_curvature`` False.
+            one with ``params.exact_curvature`` False and a single iteration.
         kappa_lin: (N,) linearised curvature κ_ref + Eα of the last solve (1/m).
         kappa_ref: (N,) curvature of the input reference spline (1/m).
         linearisation_errors: max |κ_exact - κ_lin| after each solve (1/m).
@@ -138,7 +138,7 @@ class MinCurvResult:
 
     @property
     def sum_sq_curvature(self) -> float:
-        """Σ κ_exact² over the nodes (1/m²)."""
+        """Σ κ² over the nodes (1/m²), of :attr:`kappa`."""
         return float(np.sum(self.kappa**2))
 
 

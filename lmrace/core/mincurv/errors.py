@@ -51,7 +51,8 @@ class CrossedNormalsError(TrajoptError):
         indices: (k,) node indices whose corridor segment crosses a later one's.
         pairs: (k, 2) the crossing pairs (i, j).
         offsets: (k, 2) where they cross, as the offsets along the normals of i and of j
-            (m, > 0 on the side the normals point to), or None if not measured.
+            (m, > 0 left: along the left normals the QP uses internally), or None if not
+            measured.
     """
 
     def __init__(self, pairs: np.ndarray, offsets: np.ndarray | None = None) -> None:

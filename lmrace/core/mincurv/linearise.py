@@ -159,21 +159,19 @@ def check_normals_crossing(
 def cut_crossings(
     widths: np.ndarray, err: CrossedNormalsError, vehicle_width: float, share: float, floor: float
 ) -> np.ndarray:
-    """Widths [w_r, w_l] (N, 2) whose corridor segments no longer reach where they crossed.
+    """Widths [w_r, w_l] (N, 2) whose corridor segments end short of where they crossed.
 
     Corridor segments cross on the inside of a bend tighter than the corridor is wide, at
-    offset o along each node's left normal (``err.offsets``). Each node of a crossing pair
-    keeps its corridor on the other side, and on the crossing's side ends at ``share`` |o|
+    offset o along each node's left normal (``err.offsets``, as
+    :func:`check_normals_crossing` measures them). Each node of a crossing pair keeps its
+    corridor on the other side, and on the crossing's side ends at ``share`` |o|
     (share < 1, so short of the crossing): w = min(w, h + share |o|) with h the half
-    vehicle, at least ``floor`` (m). The outside of the bend, where the racing line goes
-    wide, is untouched. Without measured offsets both sides of the nodes from the first to
-    the last of the pairs are narrowed halfway to ``floor``.
+    vehicle, at least ``floor`` (m); where the floor binds, the pair may still cross. The
+    outside of the bend, where the racing line goes wide, is untouched.
     """
-    out = np.array(widths, dtype=float)
     if err.offsets is None:
-        lo, hi = int(err.pairs.min()), int(err.pairs.max())
-        out[lo : hi + 1] = np.maximum(0.5 * (out[lo : hi + 1] + floor), floor)
-        return out
+        raise ValueError("cut_crossings needs the crossing offsets of check_normals_crossing")
+    out = np.array(widths, dtype=float)
     nodes, offsets = err.pairs.ravel(), err.offsets.ravel()
     side = (offsets > 0).astype(int)  # left normals: o < 0 lies right (column 0)
     cut = np.maximum(0.5 * vehicle_width + share * np.abs(offsets), floor)

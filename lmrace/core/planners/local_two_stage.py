@@ -26,7 +26,8 @@ Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw 
    ``max_steer`` clip (the car may be off the path and must be able to drive the arc it
    needs), passed through a first-order filter of time constant ``speed_filter`` when it
    falls (below), and held within v_0 + a_h ``speed_headroom`` of the measured speed,
-   with a_h = a_machine max(1 - v_0² tan|δ| / (L a), 0) what the turn leaves of the grip.
+   with a_h = a_machine max(1 - v_0² tan|δ_c| / (L a_g), 0) what the turn on the clipped
+   command δ_c leaves of the grip a_g (``headroom_grip``, by default the cap's a).
 
 End speed of the visible map (``end_speed``)
 --------------------------------------------
@@ -243,15 +244,16 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     v_k = v_k-1 + Δt / (τ + Δt) (v_raw - v_k-1) (s; 0 = off, the author's): it removes the
     scan-to-scan replanning from the command (see the module docstring)."""
     speed_filter_rise: float | None = 0.0
-    """Time constant of the filter while the raw command is above the filtered one (s;
-    None: ``speed_filter``; 0: a rising command passes at once, within the headroom). A
-    filtered rise delays every corner exit by about τ; ``benchmarks/all_tracks.py``
-    measures what that costs on the chicanes of gbr and Montreal."""
+    """Time constant of the filter while the raw command is above the filtered one, when
+    ``speed_filter`` > 0 (s; None: ``speed_filter``; 0: a rising command passes at once,
+    within the headroom). A filtered rise delays every corner exit by about τ;
+    ``benchmarks/local_planner_options.py`` ("speed_filter on rises too") races it."""
     headroom_grip: float | None = None
     """Lateral grip a_g of the headroom (m/s²; None: the steering cap's lateral
-    acceleration; 0: off, a_machine): its acceleration is what the turn leaves of it,
-    a_machine max(1 - v_0² tan|δ| / (L a_g), 0) (the profile's diamond on the arc the car
-    steers), so the car accelerates out of a corner as it unwinds the steering."""
+    acceleration, so none when the cap is off; 0: off): its acceleration is what the turn
+    leaves of it, a_machine max(1 - v_0² tan|δ| / (L a_g), 0) on the arc the car steers
+    (the profile's diamond, with a_g for the grip), instead of a_machine, so the car
+    accelerates out of a corner as it unwinds the steering."""
     speed_headroom: float = 0.21
     """The speed command is at most v_0 + a_h * speed_headroom, v_0 the measured speed and
     a_h a_machine on a straight (``headroom_grip``) (s; 0 = off, the author's). The
@@ -272,7 +274,8 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Shortest remainder of the previous plan that may still be followed (m)."""
     qp_retries: int = 2
     """Repairs of a failed QP before it counts as a failure (-; 0: none, the author's):
-    a pinned heading freed, crossing corridor segments narrowed (``LocalTwoStage._solve``)."""
+    a pinned heading freed, crossing corridor segments cut short on the inside of the bend
+    (``LocalTwoStage._solve``)."""
     consistency_weight: float = 3.0
     """Weight w_c of the consistency term that keeps the new path near the previous one,
     moved by odometry (:mod:`lmrace.core.mincurv.prior`) (1/m⁴; 0 = off, the author's).
