@@ -5,7 +5,8 @@
 Races ``configs/experiments/all_tracks.yaml`` (both planners at mu 0.6 and 0.7 on the 23
 tracks, 5 laps each) with the core's grid runner, one run folder per (planner, mu, track)
 under ``--out`` (a folder with the same parameters is reused: delete ``--out`` to race
-again after a code change), then prints one row per (track, mu):
+again after a code change), then prints one row per (track, mu), over the laps of every
+seed the experiment races:
 
 * the mean lap time of each planner over its completed laps, and the local planner's gap
   to the global one (%, positive = slower);
@@ -27,6 +28,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmarks.common import ROOT, track_folders
 from lmrace.core.results import read_run
@@ -38,10 +40,11 @@ SMOOTHNESS_TARGET = 1.5
 """Largest ratio of the local planner's mean command change per step to the global's."""
 
 
-def lap_summary(folder: Path) -> dict[str, float]:
-    """Per-run numbers: mean completed lap time, completed laps, medians over the laps."""
-    run = read_run(folder)
-    laps = run.laps
+def lap_summary(folders: Path | list[Path]) -> dict[str, float]:
+    """Numbers of one (planner, track, mu) over the laps of every seed's run folder: mean
+    completed lap time, completed and raced laps, medians over the laps."""
+    runs = [read_run(f) for f in ([folders] if isinstance(folders, Path) else folders)]
+    laps = pd.concat([run.laps for run in runs], ignore_index=True)
     done = laps[laps["status"] == "complete"]
     return {
         "time": float(done["lap_time_s"].mean()) if len(done) else float("nan"),
@@ -132,13 +135,14 @@ def main() -> None:
         if wanted is None or r.map in wanted
     ]
     done = run_grid(requests, track_folders(), args.out, jobs=args.jobs, command=sys.argv)
-    records = {}
+    folders: dict[tuple[str, str, float], list[Path]] = {}
     for rec in done:
         if rec.error:
             print(f"{rec.request.planner} {rec.request.map}: {rec.error}", file=sys.stderr)
             continue
         mu = float(read_run(rec.folder).param("planner.mu"))
-        records[(rec.request.planner, rec.request.map, mu)] = lap_summary(rec.folder)
+        folders.setdefault((rec.request.planner, rec.request.map, mu), []).append(rec.folder)
+    records = {key: lap_summary(paths) for key, paths in folders.items()}
     maps = list(dict.fromkeys(r.map for r in requests))
     print("\n".join(table(records, maps)))
 
