@@ -13,6 +13,7 @@ from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import ScanSimulator
 from lmrace.core.mincurv import InfeasibleError
 from lmrace.core.planners.base import MapAccessError, ScanObservation, build_planner
+from lmrace.core.planners.local_tracking import shape_speed
 from lmrace.core.planners.local_two_stage import LocalTwoStage
 from lmrace.core.planners.registry import planner_spec
 from lmrace.core.simulator import Simulator
@@ -215,18 +216,24 @@ def test_a_falling_command_is_filtered_and_a_turn_shrinks_the_headroom():
     cfg = p.config
     before = p.plan(ScanObservation(corridor_scan(), 2.0)).speed
     gain = p.period / (cfg.speed_filter + p.period)
-    assert p._shape_speed(0.0, 2.0) == pytest.approx(before - gain * before)  # braking
     grip = cfg.steer_cap_of(cfg.steer_cap_accel)  # headroom_grip None: the steering cap's
+    assert p.headroom_grip == grip
+
+    def shape(planner_, v_raw, speed, steer=0.0, start=before):
+        return shape_speed(v_raw, speed, steer, start, planner_.period, planner_.config,
+                           planner_.headroom_grip)  # fmt: skip
+
+    assert shape(p, 0.0, 2.0) == pytest.approx(before - gain * before)  # braking
     half = math.atan(0.5 * grip * cfg.wheelbase / 4.0**2)  # v²tan δ / L = grip / 2 at 4 m/s
-    assert p._shape_speed(8.0, 4.0, half) == pytest.approx(
+    assert shape(p, 8.0, 4.0, half) == pytest.approx(
         4.0 + 0.5 * cfg.a_machine * cfg.speed_headroom
     )
-    assert p._shape_speed(8.0, 4.0, 2.0 * half) <= 4.0  # at the grip: no acceleration
+    assert shape(p, 8.0, 4.0, 2.0 * half) <= 4.0  # at the grip: no acceleration
     slow_rise = planner("planner.speed_filter_rise=0.4", "planner.speed_headroom=0")
     first = slow_rise.plan(ScanObservation(corridor_scan(), 2.0)).speed
     assert first == pytest.approx(2.0 + p.period / (0.4 + p.period) * (8.0 - 2.0))
     off = planner("planner.headroom_grip=0")
-    assert off._shape_speed(8.0, 4.0, half) == pytest.approx(
+    assert shape(off, 8.0, 4.0, half, start=None) == pytest.approx(
         4.0 + cfg.a_machine * cfg.speed_headroom
     )
 

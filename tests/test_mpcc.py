@@ -16,6 +16,7 @@ import pytest
 
 from lmrace.core.config import RunConfig
 from lmrace.core.experiment import resolve_config, run_race
+from lmrace.core.localmap_fusion import odometry_motion
 from lmrace.core.maps import find_track, load_circuit
 from lmrace.core.mpcc import Mpcc, MpccParams, Reference
 from lmrace.core.mpcc import model as mdl
@@ -116,7 +117,7 @@ def test_the_speed_command_brings_a_first_order_loop_to_the_target_in_one_period
 
 def test_odometry_moves_the_previous_plan_into_the_new_frame():
     states = np.array([[1.0, 0.0, 0.0, 5.0], [2.0, 0.5, 0.3, 6.0]])
-    motion = mdl.odometry_motion(speed=5.0, yaw_rate=0.0, period=0.04)
+    motion = odometry_motion(speed=5.0, yaw_rate=0.0, period=0.04)
     moved = mdl.into_new_frame(states, motion)
     assert np.allclose(moved[:, 0], states[:, 0] - 0.2) and np.allclose(moved[:, 1:], states[:, 1:])
     turned = mdl.into_new_frame(states, (0.0, 0.0, math.pi / 2))

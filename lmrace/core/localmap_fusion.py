@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["Fusion", "fuse", "move"]
+__all__ = ["Fusion", "fuse", "move", "odometry_motion"]
 
 _EPS = 1e-9
 """Segment lengths below this are treated as zero (m)."""
@@ -56,12 +56,28 @@ class Fusion:
     consistent: bool
 
 
+def odometry_motion(speed: float, yaw_rate: float, period: float) -> tuple[float, float, float]:
+    """The car's motion over the last period in its previous frame, from odometry.
+
+    Constant speed ``v`` (m/s) and yaw rate ``r`` (rad/s) over ``period`` (s): the heading
+    changes by Δψ = r T and the car moves along the chord of the arc,
+    (Δx, Δy) = v T (cos(Δψ/2), sin(Δψ/2)).
+
+    Returns:
+        (Δx, Δy, Δψ) in the previous vehicle frame (m, m, rad).
+    """
+    dpsi = yaw_rate * period
+    dist = max(speed, 0.0) * period
+    return dist * math.cos(0.5 * dpsi), dist * math.sin(0.5 * dpsi), dpsi
+
+
 def move(points: np.ndarray, motion: tuple[float, float, float]) -> np.ndarray:
     """(n, 2) points of the previous vehicle frame expressed in the current one.
 
     Args:
         points: (n, 2) points (m).
-        motion: (dx, dy, dyaw) of the car over the step, in the previous frame (m, m, rad).
+        motion: (dx, dy, dyaw) of the car over the step, in the previous frame (m, m, rad;
+            :func:`odometry_motion`).
     """
     dx, dy, dyaw = motion
     c, s = math.cos(dyaw), math.sin(dyaw)

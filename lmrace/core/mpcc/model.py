@@ -170,24 +170,10 @@ def speed_command(
     return float(speed + (target - speed) / (1.0 - math.exp(-gain * period)))
 
 
-def odometry_motion(speed: float, yaw_rate: float, period: float) -> tuple[float, float, float]:
-    """The car's motion over the last period in its previous frame, from odometry.
-
-    Constant speed ``v`` (m/s) and yaw rate ``r`` (rad/s) over ``period`` (s): the heading
-    changes by Δψ = r T and the car moves along the chord of the arc,
-    (Δx, Δy) = v T (cos(Δψ/2), sin(Δψ/2)).
-
-    Returns:
-        (Δx, Δy, Δψ) in the previous vehicle frame (m, m, rad).
-    """
-    dpsi = yaw_rate * period
-    dist = max(speed, 0.0) * period
-    return dist * math.cos(0.5 * dpsi), dist * math.sin(0.5 * dpsi), dpsi
-
-
 def into_new_frame(states: np.ndarray, motion: tuple[float, float, float]) -> np.ndarray:
     """States (n, 4) of the previous vehicle frame expressed in the frame that moved by
-    ``motion`` = (Δx, Δy, Δψ) (:func:`odometry_motion`); s is unchanged."""
+    ``motion`` = (Δx, Δy, Δψ) (:func:`lmrace.core.localmap_fusion.odometry_motion`); s is
+    unchanged."""
     dx, dy, dpsi = motion
     c, s = math.cos(dpsi), math.sin(dpsi)
     out = states.copy()

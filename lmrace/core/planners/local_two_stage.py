@@ -20,14 +20,10 @@ Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw 
    with every new scan.
 3. **Speed profile.** Forward-backward (:func:`speed_profile`) on the path's curvature
    with friction ``mu``, ending at the **end speed** of the map (below).
-4. **Pure pursuit** on the path from the car, lookahead l_d = l_c + l_s v_0. The speed
-   command is the profile a preview distance l_p + t_p v_0 ahead of the car, capped by the
-   steering speed cap √(a L / tan|δ|) on the steering δ pure pursuit asks for before the
-   ``max_steer`` clip (the car may be off the path and must be able to drive the arc it
-   needs), passed through a first-order filter of time constant ``speed_filter`` when it
-   falls (below), and held within v_0 + a_h ``speed_headroom`` of the measured speed,
-   with a_h = a_machine max(1 - v_0² tan|δ_c| / (L a_g), 0) what the turn on the clipped
-   command δ_c leaves of the grip a_g (``headroom_grip``, by default the cap's a).
+4. **Pure pursuit** on the path from the car, lookahead l_d = l_c + l_s v_0, and the
+   speed command: the profile a preview distance ahead of the car, capped by the steering
+   speed cap √(a L / tan|δ|), filtered when it falls (below) and held within a headroom of
+   the measured speed that the turn shrinks (:mod:`lmrace.core.planners.local_tracking`).
 
 End speed of the visible map (``end_speed``)
 --------------------------------------------
@@ -93,10 +89,8 @@ command change per step):
   of the car's speed loop, which cannot follow it anyway: ``speed_filter`` removes it
   from the command (a first-order filter; it delays a braking command by about its time
   constant, which the profile's braking at μ a_x,max, well below the tyres' limit, covers).
-  A rising command passes at once (``speed_filter_rise``): filtered, it delayed every
-  corner exit; the headroom bounds it, and its acceleration shrinks with the lateral
-  acceleration of the arc the car steers (``headroom_grip``), so the car accelerates out
-  of a corner as it unwinds the steering, not at full power while still turning.
+  A rising command passes at once (``speed_filter_rise``: filtered, it delayed every
+  corner exit), held by a headroom the turn shrinks (``headroom_grip``).
 
 Curvature for the speed profile
 -------------------------------
@@ -128,16 +122,9 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from lmrace.core.config import PlannerConfig
-from lmrace.core.control import (
-    clip_steer,
-    nearest_point,
-    path_segments,
-    pursuit_steer,
-    steer_speed_cap,
-)
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
 from lmrace.core.localmap_clearance import clear_corridor, scan_points
-from lmrace.core.localmap_fusion import fuse, move
+from lmrace.core.localmap_fusion import fuse, move, odometry_motion
 from lmrace.core.localmap_horizon import hidden_corner
 from lmrace.core.mincurv import (
     CrossedNormalsError,
@@ -150,6 +137,7 @@ from lmrace.core.mincurv import (
     cut_crossings,
 )
 from lmrace.core.planners.base import Action, PlannerContext, PlannerSpec, ScanObservation
+from lmrace.core.planners.local_tracking import pursue, shape_speed
 from lmrace.core.speed import SteerCapLimits, speed_profile
 from lmrace.core.timing import Timers
 from lmrace.core.trajopt import numerical_heading_curvature
@@ -353,10 +341,8 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
                         "anchor_gap", "lookahead_speed", "steer_cap_accel",
                         "min_fallback_length", "consistency_weight",
                         "speed_headroom", "speed_filter", "clearance_reach",
-                        "clearance_distance")  # fmt: skip
-        bad += [f"{name} must be >= 0" for name in non_negative if not getattr(self, name) >= 0]
-        optional = ("speed_filter_rise", "headroom_grip")
-        bad += [f"{name} must be >= 0 or None" for name in optional
+                        "clearance_distance", "speed_filter_rise", "headroom_grip")  # fmt: skip
+        bad += [f"{name} must be >= 0" for name in non_negative  # the last two may be None
                 if getattr(self, name) is not None and not getattr(self, name) >= 0]  # fmt: skip
         if bad:
             raise ValueError("; ".join(bad))
@@ -426,6 +412,11 @@ class LocalTwoStage:
             exact_curvature=config.profile_curvature != "numerical",
         )
         self.speed_params = config.speed_params()
+        self.steer_cap = config.steer_cap_of(config.steer_cap_accel)
+        """Lateral acceleration of the steering speed cap (m/s²; 0: off)."""
+        grip = config.headroom_grip
+        self.headroom_grip = self.steer_cap if grip is None else grip
+        """Grip a_g of the speed headroom (m/s²; 0: the full a_machine)."""
         self._beam_cos, self._beam_sin = np.cos(self.angles), np.sin(self.angles)
         lm = config.localmap
         self._obstacle_range = min(
@@ -645,13 +636,12 @@ class LocalTwoStage:
         """Motion (dx, dy, dyaw) (m, m, rad) of the car over one planner period, in its
         frame at the previous step: an arc at the measured speed with the measured yaw
         rate (``odometry="yaw_rate"``) or the kinematic bicycle's on the last command."""
-        dt = self.period
         v = max(float(obs.speed), 0.0)
         if self.config.odometry == "yaw_rate":
-            dyaw = float(obs.yaw_rate) * dt
+            rate = float(obs.yaw_rate)
         else:
-            dyaw = v * math.tan(self._last_action.steer) / self.config.wheelbase * dt
-        return v * dt * math.cos(dyaw / 2), v * dt * math.sin(dyaw / 2), dyaw
+            rate = v * math.tan(self._last_action.steer) / self.config.wheelbase
+        return odometry_motion(v, rate, self.period)
 
     def _moved(self, path: np.ndarray) -> np.ndarray:
         """(n, 2) points of the previous vehicle frame in the current one (odometry)."""
@@ -682,59 +672,15 @@ class LocalTwoStage:
         return LocalPlan(prev.local_map, path, speeds, "previous")
 
     def track(self, plan: LocalPlan, speed: float) -> Action:
-        """Pure pursuit on ``plan`` from the car at the origin of the vehicle frame."""
-        cfg = self.config
+        """Pure pursuit and the speed command on ``plan`` from the car at the origin of
+        the vehicle frame (:mod:`lmrace.core.planners.local_tracking`)."""
         if plan.source == "stop":
             return Action(0.0, 0.0)
-        car = np.zeros(3)
-        seg = path_segments(plan.path, closed=False)
-        i, t, _ = nearest_point(plan.path, car[:2], False, None, seg)
-        l_d = cfg.lookahead_const + cfg.lookahead_speed * max(float(speed), 0.0)
-        asked, _ = pursuit_steer(plan.path, car, False, (i, t), l_d, cfg.wheelbase, None, seg)
-        steer = clip_steer(asked, cfg.max_steer)
-        v_cmd = self._speed_command(plan, i, t, speed, seg.length)
-        cap = cfg.steer_cap_of(cfg.steer_cap_accel)
-        if cap > 0:
-            capped = asked if cfg.steer_cap_unclipped else steer
-            v_cmd = min(v_cmd, steer_speed_cap(capped, cap, cfg.wheelbase))
-        return Action(steer, self._shape_speed(v_cmd, speed, steer))
-
-    def _shape_speed(self, v_raw: float, speed: float, steer: float = 0.0) -> float:
-        """The speed command from the raw one (m/s): filtered with time constant
-        ``speed_filter`` (``speed_filter_rise`` when it rises) and held within
-        ``v_0 + a_h * speed_headroom``, a_h the acceleration the turn at ``steer`` leaves
-        (``headroom_grip``); the filter runs on the held value and starts from the
-        measured speed v_0 at a lap's first step."""
-        cfg = self.config
-        v_0 = max(float(speed), 0.0)
-        v_cmd = v_raw
-        if cfg.speed_filter > 0:
-            before = self._last_action.speed if self._previous is not None else v_0
-            tau = cfg.speed_filter
-            if v_raw > before and cfg.speed_filter_rise is not None:
-                tau = cfg.speed_filter_rise
-            v_cmd = before + self.period / (tau + self.period) * (v_raw - before)
-        if cfg.speed_headroom > 0:
-            accel = cfg.a_machine
-            grip = cfg.headroom_grip
-            if grip is None:
-                grip = cfg.steer_cap_of(cfg.steer_cap_accel)
-            if grip > 0:
-                lateral = v_0 * v_0 * math.tan(abs(steer)) / cfg.wheelbase
-                accel *= max(1.0 - lateral / grip, 0.0)
-            v_cmd = min(v_cmd, v_0 + accel * cfg.speed_headroom)
-        return v_cmd
-
-    def _speed_command(
-        self, plan: LocalPlan, i: int, t: float, speed: float, ds: np.ndarray
-    ) -> float:
-        """Profile speed ``preview_const + preview_speed * v`` metres ahead of the car;
-        ``ds``: (n - 1,) the path's segment lengths (m)."""
-        s_nodes = np.concatenate([[0.0], np.cumsum(ds)])
-        s_car = s_nodes[i] + t * ds[i]
-        cfg = self.config
-        s_cmd = s_car + cfg.preview_const + cfg.preview_speed * max(float(speed), 0.0)
-        return float(np.interp(s_cmd, s_nodes, plan.speeds))
+        steer, v_raw = pursue(plan.path, plan.speeds, speed, self.config, self.steer_cap)
+        before = self._last_action.speed if self._previous is not None else None
+        v_cmd = shape_speed(v_raw, speed, steer, before, self.period, self.config,
+                            self.headroom_grip)  # fmt: skip
+        return Action(steer, v_cmd)
 
 
 def _factory(ctx: PlannerContext) -> LocalTwoStage:

@@ -16,7 +16,7 @@ only in their reference and frame:
   the reference (:meth:`Reference.from_path`), in the vehicle frame, so x_0 = [0, 0, 0, s_0]
   with s_0 the car's projection on the local centre line. The previous plan is moved
   into the new vehicle frame with the odometry (speed and IMU yaw rate over one period,
-  :func:`~lmrace.core.mpcc.model.odometry_motion`) before it warm-starts the QP, and its
+  :func:`~lmrace.core.localmap_fusion.odometry_motion`) before it warm-starts the QP, and its
   progress is re-anchored at s_0. Beyond the end of the visible map the reference
   continues straight, and the plan must arrive there no faster than the **end speed**
   (``end_speed="corner"``: √(μ g / κ_end), the speed at which any bend up to κ_end can
@@ -45,10 +45,11 @@ import numpy as np
 
 from lmrace.core.config import VehicleParams
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
+from lmrace.core.localmap_fusion import odometry_motion
 from lmrace.core.mincurv import TrajoptError
 from lmrace.core.mpcc import Reference
 from lmrace.core.mpcc.driver import MpccDriver, MpccDriverConfig, MpccPlan
-from lmrace.core.mpcc.model import PROGRESS, SPEED, STEER, into_new_frame, odometry_motion
+from lmrace.core.mpcc.model import PROGRESS, SPEED, STEER, into_new_frame
 from lmrace.core.mpcc.params import STANDARD_GRAVITY
 from lmrace.core.mpcc.reference import smooth_track, with_envelope
 from lmrace.core.planners.base import (
