@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from lmrace.core.localmap_geometry import nearest_on_segments
+
 __all__ = ["Fusion", "fuse", "move", "odometry_motion"]
 
 _EPS = 1e-9
@@ -91,26 +93,16 @@ def _project(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarr
     arc length along ``poly`` (k,) m, interior (k,) bool: the projection is not clamped
     to an end)."""
     k, p = points.shape[0], poly.shape[0]
+    start, direction = poly[:-1], poly[1:] - poly[:-1]
+    len2 = direction[:, 0] ** 2 + direction[:, 1] ** 2
     s_nodes = np.zeros(p)
     for j in range(p - 1):
-        s_nodes[j + 1] = s_nodes[j] + np.hypot(
-            poly[j + 1, 0] - poly[j, 0], poly[j + 1, 1] - poly[j, 1]
-        )
+        s_nodes[j + 1] = s_nodes[j] + np.hypot(direction[j, 0], direction[j, 1])
     dist, s, interior = np.empty(k), np.empty(k), np.zeros(k, dtype=np.bool_)
     for i in range(k):
-        best, best_s = np.inf, 0.0
-        for j in range(p - 1):
-            ex, ey = poly[j + 1, 0] - poly[j, 0], poly[j + 1, 1] - poly[j, 1]
-            rx, ry = points[i, 0] - poly[j, 0], points[i, 1] - poly[j, 1]
-            len2 = ex * ex + ey * ey
-            t = (rx * ex + ry * ey) / max(len2, _EPS)
-            t = min(max(t, 0.0), 1.0)
-            dx, dy = rx - t * ex, ry - t * ey
-            d2 = dx * dx + dy * dy
-            if d2 < best:
-                best, best_s = d2, s_nodes[j] + t * np.sqrt(len2)
-        dist[i], s[i] = np.sqrt(best), best_s
-        interior[i] = 0.0 < best_s < s_nodes[p - 1]
+        j, t, d2 = nearest_on_segments(start, direction, len2, points[i, 0], points[i, 1])
+        dist[i], s[i] = np.sqrt(d2), s_nodes[j] + t * np.sqrt(len2[j])
+        interior[i] = 0.0 < s[i] < s_nodes[p - 1]
     return dist, s, interior
 
 
