@@ -45,6 +45,8 @@ VARIANTS = {
         "planner.lookahead_const=0.3", "planner.lookahead_speed=0.2",
     ],
     "profile_curvature spline": ["planner.profile_curvature=spline"],
+    "curvature_window 2 m (the raceline's)": ["planner.curvature_window=2.0"],
+    "steering cap share 1.6": ["planner.steer_cap_share=1.6"],
     "qp_solver osqp": ["planner.qp_solver=osqp"],
 }  # fmt: skip
 AUTHOR = "configs/author.yaml"

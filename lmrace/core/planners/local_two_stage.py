@@ -94,10 +94,14 @@ command change per step):
 
 Curvature for the speed profile
 -------------------------------
-The profile reads the path's curvature from chords over ``curvature_window`` (2 m, as the
-global planner's raceline): it smooths the curvature noise of a path planned on a fresh
-local map, so the profile does not brake for kinks that pure pursuit with its lookahead
-never drives (``profile_curvature`` can use the QP's exact spline curvature instead).
+The profile reads the path's curvature from chords over ``curvature_window`` (1.5 m): it
+smooths the curvature noise of a path planned on a fresh local map, so the profile does
+not brake for kinks that pure pursuit with its lookahead never drives
+(``profile_curvature`` can use the QP's exact spline curvature instead, which brakes for
+every one of them). The global planner's raceline uses 2 m; on a local path that window
+flattens a hairpin seen only a few metres ahead, the car then took it on the steering cap
+alone, and its lateral acceleration p99 was above the global planner's on 3 of the 46
+(track, mu) of ``python -m benchmarks.all_tracks``.
 ``laps.csv`` records the lateral acceleration each lap really reached, so the comparison
 with the global planner shows the aggressiveness as well as the lap time.
 
@@ -219,9 +223,9 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     commands. The arc is the kinematic one; the car understeers, so the lateral
     acceleration it really reaches at the cap is lower (the author's global planner:
     1.2 g = 11.77)."""
-    steer_cap_share: float | None = 1.6
+    steer_cap_share: float | None = 1.5
     """The steering cap's lateral acceleration as a share of the grip the profile assumes,
-    share · mu · ay_max (-; None: ``steer_cap_accel``): 9.52 m/s² at mu 0.7, 8.16 at 0.6, so
+    share · mu · ay_max (-; None: ``steer_cap_accel``): 8.93 m/s² at mu 0.7, 7.65 at 0.6, so
     a planner told the road is slipperier also steers its arcs slower."""
     steer_cap_unclipped: bool = True
     """Cap on the steering pure pursuit asks for before the ``max_steer`` clip: where the
@@ -250,8 +254,10 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     acceleration, but a command that cannot be reached within a step (the free profile's
     v_max on a straight, a steering cap relaxing as the wheel straightens) no longer jumps
     ahead of the car and back."""
-    curvature_window: float = 2.0
-    """Chord window of the numerical curvature that feeds the speed profile (m; was 3)."""
+    curvature_window: float = 1.5
+    """Chord window of the numerical curvature that feeds the speed profile (m; the global
+    raceline's 2 flattens a hairpin near the end of a local map, see the module
+    docstring)."""
     profile_curvature: Literal["numerical", "spline", "max"] = "numerical"
     """Curvature the speed profile brakes for: the path's ``numerical`` chord curvature
     over ``curvature_window`` (smooth, but it flattens a sharp bend near the car, where
