@@ -46,7 +46,7 @@ VARIANTS = {
     ],
     "profile_curvature spline": ["planner.profile_curvature=spline"],
     "curvature_window 2 m (the raceline's)": ["planner.curvature_window=2.0"],
-    "steering cap share 1.6": ["planner.steer_cap_share=1.6"],
+    "width_memory off": ["planner.width_memory=false"],
     "qp_solver osqp": ["planner.qp_solver=osqp"],
 }  # fmt: skip
 AUTHOR = "configs/author.yaml"

@@ -20,8 +20,9 @@ RACE = [
 ]  # fmt: skip
 """A short race that solves QPs, steps the car and plots a PNG after every lap (the laps
 end as timeouts after 4 s, so every lap is short and the run exits 1 when not stopped)."""
-TRIALS = 50
-"""Interrupts sent, at random moments of the run."""
+TRIALS = 20
+"""Interrupts sent, one at a random moment in each of as many equal parts of the run
+(stratified: every part of the run, before, between and after laps, is hit)."""
 EXIT_WITHIN = 1.0
 """A stopped run must have exited this soon after the signal (s)."""
 PNG_END = b"IEND\xaeB`\x82"
@@ -91,7 +92,8 @@ def test_interrupts_keep_the_finished_laps_and_resume_reproduces(tmp_path):
             lmrace(*RACE, "--out", str(folder)), env=env,
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
         )  # fmt: skip
-        time.sleep(rng.uniform(0.3, duration))
+        part = (duration - 0.3) / TRIALS
+        time.sleep(0.3 + part * (trial + rng.uniform()))
         if proc.poll() is not None:  # finished before the signal: a whole run
             assert proc.returncode == 1
             assert deterministic_text(folder) == expected

@@ -161,6 +161,28 @@ def test_memory_extends_a_map_that_sees_less_than_the_last_one():
     assert alone.snapshot().reference.shape[0] == alone.snapshot().local_map.n
 
 
+def test_a_scan_too_short_to_measure_the_width_projects_at_the_last_measured_one():
+    """A 2.4 m corridor: the first scan measures its width; the next sees its right wall
+    only beside the car (too few pairs to measure), and its unseen wall is projected at
+    the remembered 2.4 m, not at the nominal 1.8 m that would move the centre line
+    0.3 m towards the left wall."""
+    grid = straight_corridor(half_width=1.2)
+    scan = ScanSimulator(grid, RunConfig().lidar).scan(np.array([5.0, 0.0, 0.0]))
+    angles = RunConfig().lidar.angles()
+    short = scan.copy()
+    hidden = (angles < 0.0) & (scan * np.cos(angles) > 0.6)  # right wall beyond x = 0.6 m
+    short[hidden] = RunConfig().lidar.max_range
+    for memory, width in (("true", 2.4), ("false", 1.8)):
+        p = planner(f"planner.width_memory={memory}")
+        first = plan_on(p, scan, 0.0).local_map
+        assert first.measured_width == pytest.approx(2.4, abs=0.05)
+        lm = plan_on(p, short, 0.0).local_map
+        assert math.isnan(lm.measured_width) and lm.projected.any()
+        np.testing.assert_allclose(lm.widths[lm.projected], width / 2, atol=1e-9)
+        off_centre = np.median(np.abs(lm.centre[lm.projected, 1]))
+        assert off_centre == pytest.approx((2.4 - width) / 2, abs=0.05)
+
+
 def test_memory_moves_with_the_car_and_is_dropped_when_contradicted():
     p = planner()
     p.plan(ScanObservation(corridor_scan(x=5.0), 0.0))

@@ -436,6 +436,24 @@ def test_measured_width_needs_enough_visible_pairs():
     lm = extract(one_wall_ends(2.45), ANGLES, p)
     check_consistent(lm, p)
     np.testing.assert_allclose(lm.widths[lm.projected], p.track_width / 2)
+    assert np.isnan(lm.measured_width)
+
+
+def test_a_scan_too_short_to_measure_projects_at_the_width_hint():
+    """Too few visible pairs to measure the width: the projection takes the caller's hint
+    (the width an earlier scan measured), so the centre line stays in the middle of a
+    2.45 m corridor instead of moving (2.45 - 1.8) / 2 m towards the seen wall; a scan
+    that can measure ignores the hint and reports what it measured."""
+    short = LocalMapParams(w_max=3.0, width_source="measured", min_width_pairs=10_000)
+    scan = one_wall_ends(2.45)
+    lm = extract(scan, ANGLES, short, width_hint=2.45)
+    check_consistent(lm, short)
+    np.testing.assert_allclose(lm.widths[lm.projected], 2.45 / 2)
+    assert np.abs(lm.centre[lm.projected, 1]).max() < 0.05
+    measured = LocalMapParams(w_max=3.0, width_source="measured")
+    lm = extract(scan, ANGLES, measured, width_hint=1.0)
+    assert lm.measured_width == pytest.approx(2.45, abs=0.05)
+    np.testing.assert_allclose(lm.widths[lm.projected], lm.measured_width / 2)
 
 
 def test_wide_track_stays_visible_with_the_planner_thresholds():

@@ -51,8 +51,8 @@ def race(circuit, planner, laps, *overrides, seed=None, tmp=None):
 def test_seed_1_laps_on_aut_are_those_of_wave_1(circuits, planner, tmp_path):
     """The seed-1 laps on aut, laps.csv's wave-1 columns, bit for bit: a change of behaviour
     shows here, and a deliberate one updates the fixture (the local planner's hidden
-    corner, scan clearance, one-sided cut of crossed corridors and speed command; the global
-    planner's steering cap)."""
+    corner, scan clearance, one-sided cut of crossed corridors, speed command, curvature
+    window and width memory; the global planner's steering cap)."""
     result = race(circuits("aut"), planner, 3, seed=1, tmp=tmp_path)
     old = pd.read_csv(FIXTURES / f"{planner}.laps.csv", dtype=str, keep_default_na=False)
     new = pd.DataFrame(result.lap_rows()).astype(str)

@@ -46,7 +46,9 @@ If, Else, EndIf and EndFor statement counts as a line) each step implements:
    their unit normals towards the other side by the projection width (line 13): ``+n``
    (left normal) when the long boundary is the right wall, ``-n`` when it is the left
    wall. The width is ``track_width``, or with ``width_source="measured"`` the median
-   width of the scan's visible pairs (the track as it is here, not as assumed).
+   width of the scan's visible pairs (the track as it is here, not as assumed); when
+   too few pairs are visible to measure it, the caller's ``width_hint`` (the width an
+   earlier scan measured) or else ``track_width``.
    Fold-back guard: leading projected pairs whose centre lies behind the last visible
    centre point (along the long boundary's direction there) are dropped, and the
    projection stops where the projected centre line reverses direction relative to the
@@ -70,6 +72,7 @@ on one side are handled, and :func:`extract` never raises.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
@@ -152,7 +155,8 @@ class LocalMapParams:
     width_source: Literal["nominal", "measured"] = "nominal"
     """Width of the projected part: ``nominal`` is ``track_width`` (the author's);
     ``measured`` is the median width of this scan's visible pairs when at least
-    ``min_width_pairs`` of them exist (else ``track_width``), so that a track wider or
+    ``min_width_pairs`` of them exist (else the ``width_hint`` of :func:`extract` or
+    ``track_width``), so that a track wider or
     narrower than the nominal value is projected at its own width and the centre line does
     not step sideways where the visible part ends (addition)."""
     min_width_pairs: int = 5
@@ -252,6 +256,9 @@ class LocalMap:
         visible_m: centre-line length of the visible part (m).
         projected_m: centre-line length of the projected part (m).
         total_m: centre-line length, ``visible_m + projected_m`` (m).
+        measured_width: the track width this scan's visible pairs measured
+            (``width_source="measured"``; m), NaN when too few pairs were visible to
+            measure it (the projection then used the width hint or ``track_width``).
         reason: "" when both walls were seen and paired; otherwise why the map is empty
             or degraded (one wall only, no visible pair, ...).
     """
@@ -270,6 +277,7 @@ class LocalMap:
     visible_m: float = 0.0
     projected_m: float = 0.0
     total_m: float = 0.0
+    measured_width: float = math.nan
     reason: str = ""
 
     ARRAY_FIELDS: ClassVar[tuple[str, ...]] = (
@@ -530,12 +538,11 @@ def _project(
     return rest, offset
 
 
-def _projection_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapParams) -> float:
-    """Width the unseen wall is projected at (m): ``track_width``, or with
-    ``width_source="measured"`` the median length of the visible pairs (a, 2) when there
-    are at least ``min_width_pairs``."""
+def _measured_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapParams) -> float:
+    """With ``width_source="measured"``, the median length (m) of the visible pairs (a, 2)
+    when there are at least ``min_width_pairs``; NaN otherwise."""
     if p.width_source == "nominal" or vis_long.shape[0] < p.min_width_pairs:
-        return p.track_width
+        return math.nan
     lengths = np.sort(np.hypot(*(vis_long - vis_short).T))
     half = lengths.shape[0] // 2  # the median, without np.median's overhead
     return float(0.5 * (lengths[half] + lengths[(lengths.shape[0] - 1) // 2]))
@@ -545,7 +552,10 @@ def _projection_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapPa
 
 
 def extract(
-    scan: ArrayLike, angles: ArrayLike, params: LocalMapParams = DEFAULT_PARAMS
+    scan: ArrayLike,
+    angles: ArrayLike,
+    params: LocalMapParams = DEFAULT_PARAMS,
+    width_hint: float | None = None,
 ) -> LocalMap:
     """Extract the local map of one LiDAR scan (Algorithm 1; steps in the module doc).
 
@@ -554,6 +564,9 @@ def extract(
         angles: (n,) beam angles relative to the heading (rad), e.g.
             ``LidarConfig.angles()``.
         params: thresholds.
+        width_hint: the width (m) to project the unseen wall at when this scan's visible
+            part is too short to measure it (``width_source="measured"``), e.g. the width
+            an earlier scan measured (None, or outside (0, ``w_max``): ``track_width``).
 
     Returns:
         The :class:`LocalMap` in the vehicle frame. Never raises: a scan from which no
@@ -566,12 +579,14 @@ def extract(
         return LocalMap.empty("scan or angles are not numeric arrays")
     try:
         with np.errstate(all="ignore"):
-            return _extract(ranges, theta, params)
+            return _extract(ranges, theta, params, width_hint)
     except Exception as exc:  # noqa: BLE001 - the contract is to never raise
         return LocalMap.empty(f"internal error: {type(exc).__name__}: {exc}")
 
 
-def _extract(ranges: FloatArray, theta: FloatArray, p: LocalMapParams) -> LocalMap:
+def _extract(
+    ranges: FloatArray, theta: FloatArray, p: LocalMapParams, width_hint: float | None = None
+) -> LocalMap:
     if ranges.shape != theta.shape:
         return LocalMap.empty(f"{ranges.shape[0]} ranges but {theta.shape[0]} beam angles")
 
@@ -620,7 +635,13 @@ def _extract(ranges: FloatArray, theta: FloatArray, p: LocalMapParams) -> LocalM
         last_centre = vis_centre[-1]
         nx, ny = long_normals[i1 - 1]
         last_dir = np.array([ny, -nx])  # the long boundary's tangent there
-    width = _projection_width(vis_long, vis_short, p)
+    measured = _measured_width(vis_long, vis_short, p)
+    if not math.isnan(measured):
+        width = measured
+    elif width_hint is not None and 0.0 < width_hint < p.w_max:
+        width = width_hint
+    else:
+        width = p.track_width
     proj_long, proj_off = _project(long_b, long_normals, i1, side, last_centre, last_dir, width, p)
     proj_centre = 0.5 * (proj_long + proj_off)
 
@@ -681,6 +702,7 @@ def _extract(ranges: FloatArray, theta: FloatArray, p: LocalMapParams) -> LocalM
         visible_m=visible_m,
         projected_m=total - visible_m,
         total_m=total,
+        measured_width=measured,
         reason=note,
     )
 

@@ -8,7 +8,9 @@ Every planner step (25 Hz), with only the scan and the odometry (speed v_0, yaw 
    step's map beyond the new map's end, moved by odometry (an arc at v_0 with yaw rate r
    over one period), is appended when the two agree
    (:mod:`lmrace.core.localmap_fusion`): the end of what the planner knows then only moves
-   forward, instead of jumping back and forth with the visible range.
+   forward, instead of jumping back and forth with the visible range. With
+   ``width_memory`` a scan too short to measure the track's width projects its unseen
+   wall at the width the last one measured.
 2. **Minimum-curvature path.** The car is prepended to the centre line as node 0
    (:func:`anchor_reference`, nodes behind it dropped) and the open minimum-curvature QP
    (:class:`MinCurvSolver`, DAQP's dense active set by default) is solved with the start
@@ -83,6 +85,11 @@ command change per step):
   path, where the profile sees it);
 * a short lookahead amplified the path's motion into steering: ``lookahead_*``;
 * the end of the map jumped back and forth with the visible range: ``map_memory``;
+* where a scan saw too little of both walls to measure the track's width (the entry of
+  a hairpin, the inner wall hidden behind its tip), the unseen wall was projected at
+  the nominal width for that one scan, the centre line stepped towards the outer wall and
+  the path with it, steering the car the wrong way just before it turned in:
+  ``width_memory``;
 * the free profile's v_max and a steering cap relaxing out of a corner asked for speeds
   the car could not reach within a step: ``speed_headroom``;
 * what remains is the scan-to-scan replanning itself, at 25 Hz, far above the 0.21 s lag
@@ -99,9 +106,9 @@ smooths the curvature noise of a path planned on a fresh local map, so the profi
 not brake for kinks that pure pursuit with its lookahead never drives
 (``profile_curvature`` can use the QP's exact spline curvature instead, which brakes for
 every one of them). The global planner's raceline uses 2 m; on a local path that window
-flattens a hairpin seen only a few metres ahead, the car then took it on the steering cap
-alone, and its lateral acceleration p99 was above the global planner's on 3 of the 46
-(track, mu) of ``python -m benchmarks.all_tracks``.
+flattens a hairpin seen only a few metres ahead, and the car then took it on the steering
+cap alone, at a higher lateral acceleration than the global planner
+(``benchmarks/local_planner_options.py`` races the 2 m window).
 ``laps.csv`` records the lateral acceleration each lap really reached, so the comparison
 with the global planner shows the aggressiveness as well as the lap time.
 
@@ -223,9 +230,9 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     commands. The arc is the kinematic one; the car understeers, so the lateral
     acceleration it really reaches at the cap is lower (the author's global planner:
     1.2 g = 11.77)."""
-    steer_cap_share: float | None = 1.5
+    steer_cap_share: float | None = 1.6
     """The steering cap's lateral acceleration as a share of the grip the profile assumes,
-    share · mu · ay_max (-; None: ``steer_cap_accel``): 8.93 m/s² at mu 0.7, 7.65 at 0.6, so
+    share · mu · ay_max (-; None: ``steer_cap_accel``): 9.52 m/s² at mu 0.7, 8.16 at 0.6, so
     a planner told the road is slipperier also steers its arcs slower."""
     steer_cap_unclipped: bool = True
     """Cap on the steering pure pursuit asks for before the ``max_steer`` clip: where the
@@ -280,6 +287,12 @@ class LocalTwoStageConfig(SteerCapLimits, PlannerConfig):
     """Extend each new local map with the part of the previous one beyond its end, moved
     by odometry, when the two agree (:mod:`lmrace.core.localmap_fusion`; False: every
     step plans on its own scan alone, the author's)."""
+    width_memory: bool = True
+    """Where a scan shows too little of both walls to measure the track's width (the
+    entry of a hairpin), project the unseen wall at the width the last scan that could
+    measured, instead of the nominal ``localmap.track_width`` (False: the nominal): the
+    nominal 1.8 m on a 2.4 m track moved the centre line 0.3 m towards the outer wall for
+    that one scan, and the path with it."""
     memory_tolerance: float = 0.4
     """Largest distance between the new map and the moved previous one where they
     overlap, beyond which the previous map is dropped (m)."""
@@ -451,13 +464,17 @@ class LocalTwoStage:
         """Motion (dx, dy, dyaw) of the car since the previous plan, in its frame then."""
         self._memory: tuple[np.ndarray, np.ndarray] | None = None
         """The previous step's reference (centre, widths), in its vehicle frame."""
+        self._width: float | None = None
+        """The track width the last scan that could measure it measured (m)."""
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)
 
     def plan(self, obs: ScanObservation) -> Action:
         with self.timers.section("perception"):
-            local_map = extract(obs.scan, self.angles, self.config.localmap)
+            local_map = extract(obs.scan, self.angles, self.config.localmap, self._width)
+            if self.config.width_memory and not math.isnan(local_map.measured_width):
+                self._width = local_map.measured_width
         with self.timers.section("planning"):
             self._motion = self._odometry(obs)
             plan = self.plan_on(local_map, obs.speed, self._obstacles(obs.scan))
