@@ -98,6 +98,31 @@ def test_profile_writes_timing(tmp_path):
     assert {"scan", "physics", "sim_step"} <= set(rows)
     assert int(rows["physics"]["calls"]) == int(rows["sim_step"]["calls"]) > 0
     assert 0 < float(rows["physics"]["median_us"]) < float(rows["sim_step"]["median_us"])
+
+
+def test_profile_times_the_lap_after_its_warm_up_and_says_so(tmp_path):
+    """The warm-up laps are raced, not timed: the timers hold one lap's steps, run.yaml
+    records how many came first, and the lap is the one a race without warm-up drives."""
+    import yaml
+
+    laps = {}
+    for warmup in (0, 2):
+        out = tmp_path / f"prof{warmup}"
+        result = runner.invoke(app, [
+            "profile", "-p", "ftg", "-m", BUNDLED, "--out", str(out),
+            "--warmup", str(warmup), "--set", "simulator.time_limit=2",
+        ])  # fmt: skip
+        assert result.exit_code == 1, result.output  # the lap timed out
+        with open(out / "timing.csv") as fh:
+            rows = {r["component"]: r for r in csv.DictReader(fh)}
+        with open(out / "laps.csv") as fh:
+            (lap,) = list(csv.DictReader(fh))
+        assert int(rows["planner_total"]["calls"]) == int(lap["steps"])
+        assert yaml.safe_load((out / "run.yaml").read_text())["warmup_laps"] == warmup
+        laps[warmup] = {k: v for k, v in lap.items() if not k.endswith("_ms")}
+    assert laps[0] == laps[2]
+    bad = runner.invoke(app, ["profile", "-p", "ftg", "-m", BUNDLED, "--warmup", "-1"])
+    assert bad.exit_code == 2
     assert float(rows["scan"]["median_us"]) > 0
 
 

@@ -25,6 +25,7 @@ from lmrace.cli.common import (
     progress_bar,
     user_errors,
 )
+from lmrace.core.timing import PROFILE_WARMUP
 from lmrace.errors import LmraceError
 from lmrace.interrupts import caused_by_stop, check_stop
 
@@ -32,6 +33,8 @@ PROGRESS_EVERY = 25
 """Planner steps between progress-bar refreshes."""
 MAX_LAPS = 1000
 """Most laps one race may ask for."""
+MAX_WARMUP = 10
+"""Most untimed laps a profile may race first."""
 
 PlannerOption = Annotated[
     str,
@@ -85,7 +88,7 @@ def _race_with_progress(folder, circuit, spec, config, laps, mode, profile=False
             if profile:
                 return profile_into(
                     folder, circuit, spec, config, mode, sys.argv, on_step=on_step,
-                    on_lap=on_lap, is_stop=caused_by_stop,
+                    on_lap=on_lap, is_stop=caused_by_stop, **options,
                 )  # fmt: skip
             return race_into(
                 folder, circuit, spec, config, laps, mode, on_step=on_step, on_lap=on_lap,
@@ -264,6 +267,14 @@ def profile(
     planner: PlannerOption,
     map_name: MapOption,
     seed: SeedOption = None,
+    warmup: Annotated[
+        int,
+        typer.Option(
+            "--warmup", min=0, max=MAX_WARMUP, metavar="N",
+            help="Untimed laps raced first, so the timed lap measures the planner in steady "
+            "state (0: the first lap of a cold process, start-up included).",
+        ),
+    ] = PROFILE_WARMUP,
     out: Annotated[Path | None, out_option("results/profile_<planner>_<map>_<time>")] = None,
     force: ForceOption = False,
     config: ConfigOption = None,
@@ -274,7 +285,8 @@ def profile(
 
     Components: the simulator's (scan, dynamics, collision, progress, sim_step), the whole
     planner step (planner_total) and the planner's own sections (perception, planning,
-    localisation).
+    localisation). The warm-up laps run every code path once first (imports, compiled
+    kernels loaded from their cache, first-call set-up).
     """
     from rich.table import Table
 
@@ -287,7 +299,9 @@ def profile(
     cfg = resolve_config(spec, config, set_ or [], seed)
     circuit = load_circuit(map_name, maps_dir)
     out_dir = out or default_results_dir("profile", spec.name, circuit.name)
-    outcome, timers = _race_with_progress(out_dir, circuit, spec, cfg, 1, mode, profile=True)
+    outcome, timers = _race_with_progress(
+        out_dir, circuit, spec, cfg, 1, mode, profile=True, warmup=warmup
+    )
     rows = timers.summary()
     table = Table(title=f"profile: {spec.name} on {circuit.name} (microseconds per call)")
     for c in TIMING_COLUMNS:

@@ -34,7 +34,7 @@ from lmrace.core.runs import (
     source_version,
 )
 from lmrace.core.simulator import LapLog, Simulator, noise_generators, start_positions
-from lmrace.core.timing import NULL_TIMERS, Timers
+from lmrace.core.timing import NULL_TIMERS, PROFILE_WARMUP, Timers
 from lmrace.errors import LmraceError
 
 if TYPE_CHECKING:
@@ -91,6 +91,7 @@ def run_race(
     on_lap: Callable[[LapLog], None] | None = None,
     snapshots: bool = False,
     first_lap: int = 0,
+    warmup: int = 0,
 ) -> RaceResult:
     """Race ``laps`` laps of the planner ``spec`` on ``circuit``.
 
@@ -107,9 +108,15 @@ def run_race(
         first_lap: race only laps ``first_lap`` to ``laps - 1`` (a resumed run): their
             starts and noise are those of a whole run, and the planner is reset before
             every lap, so they are the laps a whole run would race.
+        warmup: laps raced first with a planner of their own, untimed and discarded
+            (``lmrace profile``): every code path has run once in this process (imports,
+            compiled kernels loaded from numba's cache, first-call set-up), so the timed
+            laps measure the planner as it runs on a car that has been running.
     """
-    if laps < 1 or not 0 <= first_lap <= laps:
-        raise ValueError("laps must be >= 1 and first_lap in [0, laps]")
+    if laps < 1 or not 0 <= first_lap <= laps or warmup < 0:
+        raise ValueError("laps must be >= 1, first_lap in [0, laps] and warmup >= 0")
+    if warmup:
+        run_race(circuit, spec, config, warmup, timers=Timers(), on_step=on_step)
     timers = Timers() if timers is None else timers
     seed = config.simulator.seed
     starts = start_positions(seed, laps, circuit.track.length)
@@ -211,6 +218,7 @@ def race_into(
     lap_figure: LapFigure | None = None,
     after: Callable[[RaceResult], None] | None = None,
     is_stop: Callable[[BaseException], bool] = lambda exc: isinstance(exc, KeyboardInterrupt),
+    extra: dict[str, object] | None = None,
     **race_options: Any,
 ) -> RaceOutcome:
     """Race into a run folder lap by lap (:mod:`lmrace.core.runs`), interruptibly.
@@ -227,7 +235,10 @@ def race_into(
     Args:
         is_stop: whether an exception is the caller's stop (the command line's
             :func:`lmrace.interrupts.caused_by_stop`; default: a KeyboardInterrupt).
-        race_options: passed to :func:`run_race` (timers, sim_timers, on_step, snapshots).
+        extra: more entries for ``run.yaml`` (how the run was made, e.g. a profile's
+            warm-up laps).
+        race_options: passed to :func:`run_race` (timers, sim_timers, on_step, snapshots,
+            warmup).
     """
     fingerprint = run_fingerprint(spec.name, circuit, config, source_version())
     starts = start_positions(config.simulator.seed, laps, circuit.track.length)
@@ -236,7 +247,7 @@ def race_into(
     writer = RunWriter(
         folder, spec.name, circuit.name, config, starts, fingerprint, kind=kind,
         command=command, kept=kept, lap_figure=lap_figure, version=source_version(),
-        extra={"track_yaml": str(circuit.source.yaml_path)},
+        extra={"track_yaml": str(circuit.source.yaml_path), **(extra or {})},
     )  # fmt: skip
     period = config.simulator.dt * config.simulator.substeps
     rows: list[dict[str, object]] = [dict(r) for r in kept]
@@ -283,11 +294,14 @@ def profile_into(
     config: RunConfig,
     mode: FolderMode = "new",
     command: Sequence[str] = (),
+    warmup: int = PROFILE_WARMUP,
     **race_options: Any,
 ) -> tuple[RaceOutcome, Timers]:
     """One lap with every component timed (``lmrace profile``): the run folder of
     :func:`race_into` (kind ``profile``) plus ``timing.csv``. With ``mode="reuse"`` an
-    identical finished profile is kept, timings included.
+    identical finished profile is kept, timings included. ``warmup`` untimed laps come
+    first (:func:`run_race`; 0: the lap of a cold process, start-up included), recorded
+    in ``run.yaml`` as ``warmup_laps``.
 
     Returns:
         (the outcome, the timers of this call: empty when the profile was reused).
@@ -297,7 +311,7 @@ def profile_into(
     timers = Timers()
     outcome = race_into(
         folder, circuit, spec, config, 1, mode, kind="profile", command=command,
-        timers=timers, sim_timers=timers,
+        timers=timers, sim_timers=timers, warmup=warmup, extra={"warmup_laps": warmup},
         after=lambda result: write_timing(timers.summary(), folder) if result.laps else None,
         **race_options,
     )  # fmt: skip

@@ -28,6 +28,10 @@ TIMING_COLUMNS = ("component", "calls", "median_us", "p95_us", "p99_us", "mean_u
 NS_PER_US = 1e3
 """Nanoseconds per microsecond."""
 
+PROFILE_WARMUP = 1
+"""Untimed laps ``lmrace profile`` races before the timed one, so that it times the
+planner in steady state (:func:`lmrace.core.experiment.profile_into`)."""
+
 
 class Timers:
     """Collects wall-clock durations (``perf_counter_ns``) per named component."""
