@@ -111,7 +111,7 @@ def run_race(
         warmup: laps raced first with a planner of their own, untimed and discarded
             (``lmrace profile``): every code path has run once in this process (imports,
             compiled kernels loaded from numba's cache, first-call set-up), so the timed
-            laps measure the planner as it runs on a car that has been running.
+            laps measure the planner in steady state, not a cold process's first calls.
     """
     if laps < 1 or not 0 <= first_lap <= laps or warmup < 0:
         raise ValueError("laps must be >= 1, first_lap in [0, laps] and warmup >= 0")

@@ -61,12 +61,16 @@ measured on the kinematic arc (the car understeers, so it really drives them gen
 The local planner's speed headroom takes the same grip (``headroom_grip`` None): it
 accelerates with what a turn leaves of it."""
 
-LOCAL_ON_GRIP = (*TWO_STAGE_ON_GRIP, "planner.hidden_corner=4.0")
+LOCAL_ON_GRIP = (*TWO_STAGE_ON_GRIP, "planner.hidden_corner=4.0", "planner.curvature_window=2.0")
 """The local planner on saturating tyres also plans its line as if the corner its map
 ends turning into continued for 4 m (:mod:`lmrace.core.localmap_horizon`): a line cut to
 the inside of the visible bend makes it brake while turning into a corner it sees late,
 and braking there spins the car (``--set planner.hidden_corner=0`` measures the frontier
-without it)."""
+without it). Its speed profile reads the path's curvature over the raceline's 2 m, not
+the 1.5 m that lets it see a hairpin sooner on the linear tyre: the shorter window
+follows the curvature's peaks, whose braking points move from scan to scan, and on tyres
+that saturate the car turns in while braking and spins (esp, assumed mu 0.8: 4 of 25
+laps finished with 1.5 m, 25 of 25 with 2 m)."""
 
 TWO_STAGE_BRAKING = ("planner.ax_max", ("4.0", "5.0"))
 """The two-stage planners' planned braking and acceleration, swept beside mu (m/s^2 at
