@@ -359,7 +359,7 @@ def test_each_step_holds_its_corridor_clear_of_its_own_scan(monkeypatch):
     """``plan`` passes the scan's returns within reach to the cap and only the mapped nodes
     are capped; ``clearance_reach=0`` skips the cap."""
     import lmrace.core.planners.local_two_stage as module
-    from lmrace.core.localmap_clearance import scan_points
+    from lmrace.core.localmap_geometry import scan_points
 
     scan = corridor_scan()
     clear = module.clear_corridor

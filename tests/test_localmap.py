@@ -506,3 +506,72 @@ def test_compiled_kernels_match_numpy():
     expect = np.column_stack([np.interp(grid, s_raw, pts[:, 0]), np.interp(grid, s_raw, pts[:, 1])])
     np.testing.assert_allclose(out, expect, atol=1e-9)
     assert out.shape[0] == int(s_raw[-1] / 0.4) + 1
+
+
+def test_the_extraction_kernels_match_their_numpy_definitions():
+    """Each compiled step of the extraction gives, bit for bit, what its numpy definition
+    gives (the laps of the local planner are the same with either)."""
+    from lmrace.core.localmap_geometry import (
+        median_distance,
+        pick_walls,
+        polyline_length,
+        project_wall,
+        resample_centre,
+        scan_points,
+        visible_run,
+    )
+
+    rng = np.random.default_rng(3)
+    # points: finite returns inside the range window, ahead of the car or beside it
+    ranges = rng.uniform(0.0, 12.0, ANGLES.shape[0])
+    ranges[::17], ranges[5::23] = np.nan, np.inf
+    x, y = ranges * np.cos(ANGLES), ranges * np.sin(ANGLES)
+    with np.errstate(invalid="ignore"):
+        keep = (np.isfinite(ranges) & (ranges > 0.5) & (ranges < 10.0)
+                & (x > -1.0) & ((x > 0.0) | (np.abs(y) < 0.4)))  # fmt: skip
+    pts = scan_points(ranges, np.cos(ANGLES), np.sin(ANGLES), 0.5, 10.0, -1.0, 0.4)
+    np.testing.assert_array_equal(pts, np.column_stack([x[keep], y[keep]]))
+    # length of a polyline: its chords summed in order
+    wall = np.cumsum(rng.normal(0.1, 0.05, (80, 2)), axis=0)
+    assert polyline_length(wall) == np.cumsum(np.hypot(*np.diff(wall, axis=0).T))[-1]
+    # the first run of pairs closer than w_max
+    d2 = rng.uniform(0.0, 9.0, 80)
+    k = np.zeros(80, dtype=np.intp)
+    valid = d2 < 2.5 * 2.5
+    i0 = int(np.argmax(valid))
+    i1 = i0 + int(np.argmin(valid[i0:])) if not valid[i0:].all() else 80
+    assert visible_run(wall, wall[:3], k + 1, d2, 2.5, False) == (i0, i1)
+    # the wall offset along its normals, cut at a cusp, after the fold-back guard
+    normals = np.column_stack([-np.sin(np.linspace(0, 4, 80)), np.cos(np.linspace(0, 4, 80))])
+    offset = wall[10:] + 1.2 * normals[10:]
+    centre = 0.5 * (wall[10:] + offset)
+    forward = np.einsum("ij,ij->i", np.diff(centre, axis=0), np.diff(wall[10:], axis=0)) > 0.0
+    n_keep = int(np.argmin(forward)) + 1 if not forward.all() else forward.size + 1
+    last, direction = centre[5], np.array([0.6, 0.8])
+    ahead = (centre[:n_keep] - last) @ direction > 0.0
+    first = int(np.argmax(ahead)) if ahead.any() else n_keep
+    rest, off = project_wall(wall, normals, 10, 1.2, True, last, direction)
+    np.testing.assert_array_equal(rest, wall[10:][first:n_keep])
+    np.testing.assert_array_equal(off, offset[first:n_keep])
+    # centre line: repeated midpoints dropped, then linspace and interp over arc length
+    raw = np.repeat(wall[:30], 2, axis=0)
+    steps = np.hypot(*np.diff(raw, axis=0).T)
+    kept = np.concatenate([[True], steps > 1e-9])
+    s_raw = np.concatenate([[0.0], np.cumsum(steps[steps > 1e-9])])
+    s_out = np.linspace(0.0, s_raw[-1], max(int(s_raw[-1] / 0.1) + 1, 2))
+    s, line, s_kept, keep_mask = resample_centre(raw, 0.1, 1e-9)
+    np.testing.assert_array_equal(keep_mask, kept)
+    np.testing.assert_array_equal(s_kept, s_raw)
+    np.testing.assert_array_equal(s, s_out)
+    np.testing.assert_array_equal(line[:, 0], np.interp(s_out, s_raw, raw[kept, 0]))
+    np.testing.assert_array_equal(line[:, 1], np.interp(s_out, s_raw, raw[kept, 1]))
+    # the median pair length
+    other = wall + rng.normal(0.0, 1.0, wall.shape)
+    lengths = np.sort(np.hypot(*(wall - other).T))
+    assert median_distance(wall, other) == 0.5 * (lengths[40] + lengths[39])
+    # walls: the nearest candidate on each side, the first of equals; or first and last
+    nearest = np.array([[4.0, 1.0], [1.0, -0.5], [1.0, -0.2], [2.0, 0.3], [0.5, -1.0]])
+    assert pick_walls(nearest, False) == (4, 3)
+    assert pick_walls(nearest[:3], False) == (1, 0)
+    assert pick_walls(nearest, True) == (-1, -1)
+    assert pick_walls(nearest[1:4], True) == (0, 2)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lmrace.core.localmap_clearance import clear_widths, scan_points
+from lmrace.core.localmap_clearance import clear_widths
+from lmrace.core.localmap_geometry import scan_points
 
 SPACING = 0.4
 

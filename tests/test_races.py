@@ -6,6 +6,9 @@ unchanged.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -46,16 +49,40 @@ def race(circuit, planner, laps, *overrides, seed=None, tmp=None):
     return run_race(circuit, spec, resolve_config(spec, None, extra, seed), laps=laps)
 
 
+PINNED_NUMERICS = {
+    "OPENBLAS_CORETYPE": "Haswell",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL "
+    "AVX512_ICL AVX512_SPR",
+}
+"""The fixture's laps are raced with the BLAS kernels and numpy's SIMD dispatch pinned at
+the AVX2 level, the same on every x86-64 machine that has it: a closed-loop lap amplifies
+the last-bit differences between kernels (OpenBLAS picks its kernels by processor: seed 1
+on aut took 18.479 s with its Haswell kernels, 18.517 s with its Sandybridge ones), and
+a fixture recorded on one processor would not hold on another."""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_seed_1_laps_on_aut_are_those_of_wave_1(circuits, planner, tmp_path):
+def test_seed_1_laps_on_aut_are_those_of_wave_1(real_maps_dir, planner, tmp_path):
     """The seed-1 laps on aut, laps.csv's wave-1 columns, bit for bit: a change of behaviour
     shows here, and a deliberate one updates the fixture (the local planner's hidden
     corner, scan clearance, one-sided cut of crossed corridors, speed command, curvature
-    window and width memory; the global planner's steering cap)."""
-    result = race(circuits("aut"), planner, 3, seed=1, tmp=tmp_path)
+    window and width memory; the global planner's steering cap). The laps are raced by
+    ``lmrace race`` in a process of its own under :data:`PINNED_NUMERICS`."""
+    out = tmp_path / "run"
+    command = [
+        sys.executable, "-m", "lmrace", "race", "--planner", planner, "--map", "aut",
+        "--maps-dir", str(real_maps_dir("aut")), "--laps", "3", "--seed", "1",
+        "--set", f"planner.cache_dir={tmp_path}", "--out", str(out),
+    ]  # fmt: skip
+    if planner != "global-two-stage":
+        command = command[: command.index("--set")] + command[command.index("--out") :]
+    done = subprocess.run(
+        command, env={**os.environ, **PINNED_NUMERICS}, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
     old = pd.read_csv(FIXTURES / f"{planner}.laps.csv", dtype=str, keep_default_na=False)
-    new = pd.DataFrame(result.lap_rows()).astype(str)
+    new = pd.read_csv(out / "laps.csv", dtype=str, keep_default_na=False)
     for column in old.columns:
         assert list(new[column]) == list(old[column]), column
 

@@ -636,3 +636,64 @@ def test_raceline_keeps_its_margin_from_the_walls_of_the_map() -> None:
     assert cut.lap_time > blind.lap_time  # less room, a slower line
     off = compute_raceline(track, replace(prm, wall_margin=None), grid)
     assert np.array_equal(off.points, blind.points)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_the_compiled_spline_and_profile_steps_match_their_numpy_definitions(closed: bool) -> None:
+    """The compiled steps of the QP's linearisation, of the speed profile and of the path
+    geometry give, bit for bit, what their numpy definitions give."""
+    from lmrace.core.control import path_segments
+    from lmrace.core.mincurv.linearise import _sensitivity
+    from lmrace.core.mincurv.spline import _chords, _moment_d1, _normals_from_d1
+    from lmrace.core.speed import SpeedParams, _lateral, _times
+    from lmrace.core.trajopt import _chord_lengths
+
+    rng = np.random.default_rng(7)
+    n = 40
+    pts = np.cumsum(rng.normal(0.2, 0.1, (n, 2)), axis=0)
+    nxt = np.roll(pts, -1, axis=0) if closed else pts[1:]
+    base = pts if closed else pts[:-1]
+    chords = np.hypot(nxt[:, 0] - base[:, 0], nxt[:, 1] - base[:, 1])
+    np.testing.assert_array_equal(_chords(pts, closed), chords)
+    seg_len, s = _chord_lengths(pts, closed)
+    np.testing.assert_array_equal(seg_len, chords)
+    np.testing.assert_array_equal(s, np.concatenate([[0.0], np.cumsum(chords)]))
+    segs = path_segments(pts, closed)
+    direction = nxt - base
+    np.testing.assert_array_equal(segs.direction, direction)
+    np.testing.assert_array_equal(segs.len2, np.einsum("ij,ij->i", direction, direction))
+    np.testing.assert_array_equal(segs.length, np.sqrt(segs.len2))
+    # node derivatives of the moment form
+    m = rng.normal(0.0, 1.0, (n, 2))
+    g_e = rng.normal(0.0, 1.0, 2)
+    h = chords
+    if closed:
+        d1 = (nxt - pts) / h[:, None] - h[:, None] * (2.0 * m + np.roll(m, -1, axis=0)) / 6.0
+    else:
+        d1 = (pts[1:] - pts[:-1]) / h[:, None] - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
+        d1 = np.vstack([d1, g_e[None, :]])
+    np.testing.assert_array_equal(_moment_d1(pts, h, m, closed, None if closed else g_e), d1)
+    norm = np.hypot(d1[:, 0], d1[:, 1])
+    nrm = np.stack([-d1[:, 1] / norm, d1[:, 0] / norm], axis=1)
+    np.testing.assert_array_equal(_normals_from_d1(d1), nrm)
+    w = rng.normal(0.0, 1.0, (n, n + 2))
+    dx, dy = rng.normal(0.0, 1.0, n), rng.normal(0.0, 1.0, n)
+    e = w[:, :n] * (np.outer(dx, nrm[:, 1]) - np.outer(dy, nrm[:, 0]))
+    np.testing.assert_array_equal(_sensitivity(w, dx, dy, nrm, n), e)
+    # speed profile: the lateral limit and the times of a profile
+    prm = SpeedParams()
+    kappa = rng.normal(0.0, 0.3, n)
+    kappa[3] = 0.0
+    mu = np.full(n, prm.mu)
+    with np.errstate(divide="ignore"):
+        v_lat = np.minimum(np.sqrt(mu * prm.ay_max / np.abs(kappa)), prm.v_max)
+    np.testing.assert_array_equal(_lateral(kappa, mu, prm.ay_max, prm.v_max), v_lat)
+    v = rng.uniform(1.0, 8.0, n)
+    v_next = np.roll(v, -1) if closed else v[1:]
+    v_now = v if closed else v[:-1]
+    a_el = (v_next**2 - v_now**2) / (2.0 * chords)
+    dt = 2.0 * chords / (v_now + v_next)
+    a_x, dt_k, t = _times(v, chords, closed)
+    np.testing.assert_array_equal(a_x, a_el if closed else np.concatenate([a_el, [0.0]]))
+    np.testing.assert_array_equal(dt_k, dt)
+    np.testing.assert_array_equal(t, np.concatenate([[0.0], np.cumsum(dt)])[:n])

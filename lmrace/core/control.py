@@ -121,12 +121,24 @@ def path_segments(path: np.ndarray, closed: bool) -> Segments:
     """The segments of an (N, 2) polyline, for the ``segs`` argument of the functions below
     when several of them run on the same path."""
     p = np.ascontiguousarray(path, dtype=float)
-    if closed:
-        start, direction = p, np.roll(p, -1, axis=0) - p
-    else:
-        start, direction = p[:-1], p[1:] - p[:-1]
-    len2 = np.einsum("ij,ij->i", direction, direction)
-    return Segments(start, direction, len2, np.sqrt(len2), closed)
+    direction, len2, length = _segments(p, closed)
+    return Segments(p if closed else p[:-1], direction, len2, length, closed)
+
+
+@njit(cache=True)
+def _segments(p: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Directions d_k = p_{k+1} - p_k (S, 2), |d_k|² and |d_k| (S,) of the polyline's S
+    segments (the closing one last when ``closed``)."""
+    n = p.shape[0]
+    m = n if closed else max(n - 1, 0)
+    direction, len2, length = np.empty((m, 2)), np.empty(m), np.empty(m)
+    for k in range(m):
+        j = (k + 1) % n
+        dx, dy = p[j, 0] - p[k, 0], p[j, 1] - p[k, 1]
+        direction[k, 0], direction[k, 1] = dx, dy
+        len2[k] = dx * dx + dy * dy
+        length[k] = np.sqrt(len2[k])
+    return direction, len2, length
 
 
 def nearest_point(
@@ -228,12 +240,12 @@ def _lookahead_kernel(
 def pure_pursuit_steer(pose: np.ndarray, point: np.ndarray, wheelbase: float) -> float:
     """δ = atan(2 L y_la / ℓ²) for a lookahead ``point`` seen from ``pose`` (x, y, yaw)."""
     dx, dy = float(point[0] - pose[0]), float(point[1] - pose[1])
-    cy, sy = np.cos(pose[2]), np.sin(pose[2])
+    cy, sy = math.cos(pose[2]), math.sin(pose[2])
     y_la = -sy * dx + cy * dy
     ell2 = dx * dx + dy * dy
     if abs(y_la) < STRAIGHT_EPS or ell2 <= 0.0:
         return 0.0
-    return float(np.arctan(2.0 * wheelbase * y_la / ell2))
+    return math.atan(2.0 * wheelbase * y_la / ell2)
 
 
 def clip_steer(steer: float, max_steer: float | None) -> float:

@@ -2,9 +2,10 @@
 
 :func:`extract` turns a scan into a :class:`LocalMap`: a centre line with track widths
 and unit normals in the **vehicle frame** (x forward, y left, metres, origin at the
-scanner, which sits at the car's centre of gravity without offset). Every step is
-vectorised numpy; no Python loop runs over beams, points or candidates (only over the
-smoothing passes); ``benchmarks/bench_localmap.py`` measures its cost.
+scanner, which sits at the car's centre of gravity without offset). Every loop over
+beams, points, candidates or pairs runs in a compiled kernel of
+:mod:`lmrace.core.localmap_geometry` (numba): this module chains them;
+``benchmarks/bench_localmap.py`` measures its cost.
 
 Pipeline, with the lines of Algorithm 1 (``local_map_racing.tex``; every State, For,
 If, Else, EndIf and EndFor statement counts as a line) each step implements:
@@ -72,6 +73,7 @@ on one side are handled, and :func:`extract` never raises.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
@@ -81,10 +83,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from lmrace.core.localmap_geometry import (
     left_normals,
+    median_distance,
     nearest_indices,
+    pick_walls,
+    polyline_length,
+    project_wall,
     ray_hits,
+    resample_centre,
     resample_wall,
+    scan_points,
     split_candidates,
+    visible_run,
 )
 
 FloatArray = NDArray[np.float64]
@@ -229,6 +238,7 @@ def _frozen(array: ArrayLike, dtype: type = np.float64) -> NDArray:
 
 _EMPTY_1 = _frozen(np.zeros(0))
 _EMPTY_2 = _frozen(np.zeros((0, 2)))
+_ZERO_2 = _frozen(np.zeros(2))
 _EMPTY_22 = _frozen(np.zeros((0, 2, 2)))
 _EMPTY_B = _frozen(np.zeros(0, dtype=bool), dtype=bool)
 
@@ -346,12 +356,6 @@ def to_vehicle_frame(points: ArrayLike, pose: ArrayLike) -> FloatArray:
 # --------------------------------------------------------------------------- geometry
 
 
-def _cumulative_length(points: FloatArray) -> FloatArray:
-    """(n,) cumulative chord length of an (n, 2) polyline, starting at 0 (m)."""
-    steps = np.hypot(*np.diff(points, axis=0).T)
-    return np.concatenate([[0.0], np.cumsum(steps)])
-
-
 def _resample_wall(points: FloatArray, params: LocalMapParams) -> FloatArray:
     """Resample a wall (n >= 1, 2) at ~``boundary_spacing`` (Algorithm 1 line 4).
 
@@ -395,19 +399,25 @@ def _ray_hit(origins: FloatArray, dirs: FloatArray, poly: FloatArray) -> FloatAr
 
 def _scan_points(ranges: FloatArray, angles: FloatArray, p: LocalMapParams) -> FloatArray:
     """Valid returns as vehicle-frame points (k, 2), behind-the-car filter applied
-    (Algorithm 1 line 2)."""
-    valid = (
-        np.isfinite(ranges)
-        & np.isfinite(angles)
-        & (ranges > p.min_range)
-        & (ranges < p.max_range - p.max_range_margin)
+    (Algorithm 1 line 2; compiled: :func:`lmrace.core.localmap_geometry.scan_points`)."""
+    cos, sin = _beam_trig(np.ascontiguousarray(angles, dtype=float).tobytes())
+    return scan_points(
+        np.ascontiguousarray(ranges, dtype=float),
+        cos,
+        sin,
+        p.min_range,
+        p.max_range - p.max_range_margin,
+        p.rear_limit,
+        p.rear_lateral_limit,
     )
-    r = ranges[valid]
-    a = angles[valid]
-    x = r * np.cos(a)
-    y = r * np.sin(a)
-    keep = (x > p.rear_limit) & ((x > 0.0) | (np.abs(y) < p.rear_lateral_limit))
-    return np.column_stack([x[keep], y[keep]])
+
+
+@functools.lru_cache(maxsize=8)
+def _beam_trig(angles: bytes) -> tuple[FloatArray, FloatArray]:
+    """cos θ and sin θ of the beam angles (their float64 bytes): computed once per set of
+    beam directions, which a planner keeps for the whole race."""
+    theta = np.frombuffer(angles)
+    return np.cos(theta), np.sin(theta)
 
 
 def _candidates(pts: FloatArray, p: LocalMapParams) -> tuple[IntArray, IntArray, FloatArray]:
@@ -438,18 +448,7 @@ def _choose_walls(
     the right, the last if it is on the left (the author's rule).
     """
     near_d2, near_y = nearest[:, 0], nearest[:, 1]
-    n = starts.shape[0]
-    r_idx = l_idx = -1
-    if p.wall_choice == "first_last":
-        r_idx = 0 if near_y[0] < 0.0 else -1
-        l_idx = n - 1 if near_y[-1] > 0.0 else -1
-    else:
-        right = np.flatnonzero(near_y < 0.0)
-        left = np.flatnonzero(near_y > 0.0)
-        if right.shape[0]:
-            r_idx = int(right[np.argmin(near_d2[right])])
-        if left.shape[0]:
-            l_idx = int(left[np.argmin(near_d2[left])])
+    r_idx, l_idx = pick_walls(np.ascontiguousarray(nearest), p.wall_choice == "first_last")
     if 0 <= r_idx < l_idx:
         return pts[starts[r_idx] : ends[r_idx]], pts[starts[l_idx] : ends[l_idx]][::-1], ""
     if r_idx < 0 and l_idx < 0:
@@ -481,21 +480,9 @@ def _visible_run(
     is seen end-on, e.g. the tip of a hairpin's divider, and every long point lies past
     it - the distance test alone decides (the pairs then fan round the tip).
     """
-    k, d2 = nearest_indices(np.ascontiguousarray(long_b), np.ascontiguousarray(short_b))
-    valid = d2 < p.w_max * p.w_max
-    if p.clip_short_ends and short_b.shape[0] >= 2:
-        t_end = short_b[-1] - short_b[-2]
-        t_start = short_b[1] - short_b[0]
-        beyond = (k == short_b.shape[0] - 1) & ((long_b - short_b[-1]) @ t_end > 0.0)
-        before = (k == 0) & ((long_b - short_b[0]) @ t_start < 0.0)
-        clipped = valid & ~(beyond | before)
-        if clipped.any():
-            valid = clipped
-    if not valid.any():
-        return 0, 0, k
-    i0 = int(np.argmax(valid))
-    rest = valid[i0:]
-    i1 = i0 + (int(np.argmin(rest)) if not rest.all() else rest.shape[0])
+    long_b, short_b = np.ascontiguousarray(long_b), np.ascontiguousarray(short_b)
+    k, d2 = nearest_indices(long_b, short_b)
+    i0, i1 = visible_run(long_b, short_b, k, d2, p.w_max, p.clip_short_ends)
     return i0, i1, k
 
 
@@ -519,23 +506,20 @@ def _project(
     """
     if long_b.shape[0] - i1 < p.min_projection_points or long_b.shape[0] < 2:
         return _EMPTY_2, _EMPTY_2
-    normals = long_normals[i1:]
-    rest = long_b[i1:]
-    offset = rest + (side * width) * normals
     # Cusp guard: stop where the projected centre line (offset by half the width) runs
     # against the long boundary, i.e. the corner is tighter than half the track width.
     # (The offset wall itself may legitimately shrink to a near-point around a hairpin.)
-    centre = 0.5 * (rest + offset)
-    forward = np.einsum("ij,ij->i", np.diff(centre, axis=0), np.diff(rest, axis=0)) > 0.0
-    if not forward.all():
-        n_keep = int(np.argmin(forward)) + 1
-        rest, offset = rest[:n_keep], offset[:n_keep]
     # Fold-back guard: drop leading pairs whose centre is behind the visible part's end.
-    if last_centre is not None and last_dir is not None:
-        ahead = (0.5 * (rest + offset) - last_centre) @ last_dir > 0.0
-        first = int(np.argmax(ahead)) if ahead.any() else rest.shape[0]
-        rest, offset = rest[first:], offset[first:]
-    return rest, offset
+    guard = last_centre is not None and last_dir is not None
+    return project_wall(
+        np.ascontiguousarray(long_b),
+        np.ascontiguousarray(long_normals),
+        i1,
+        side * width,
+        guard,
+        last_centre if guard else _ZERO_2,
+        last_dir if guard else _ZERO_2,
+    )
 
 
 def _measured_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapParams) -> float:
@@ -543,9 +527,7 @@ def _measured_width(vis_long: FloatArray, vis_short: FloatArray, p: LocalMapPara
     when there are at least ``min_width_pairs``; NaN otherwise."""
     if p.width_source == "nominal" or vis_long.shape[0] < p.min_width_pairs:
         return math.nan
-    lengths = np.sort(np.hypot(*(vis_long - vis_short).T))
-    half = lengths.shape[0] // 2  # the median, without np.median's overhead
-    return float(0.5 * (lengths[half] + lengths[(lengths.shape[0] - 1) // 2]))
+    return median_distance(np.ascontiguousarray(vis_long), np.ascontiguousarray(vis_short))
 
 
 # --------------------------------------------------------------------------- extract
@@ -608,7 +590,7 @@ def _extract(
     left = _resample_wall(left_raw, p) if left_raw is not None else None
 
     if right is not None and left is not None:
-        right_longer = _cumulative_length(right)[-1] >= _cumulative_length(left)[-1]
+        right_longer = polyline_length(right) >= polyline_length(left)
         long_b, short_b = (right, left) if right_longer else (left, right)
         long_side = "right" if right_longer else "left"
         # Lines 6-10: visible pairs.
@@ -649,17 +631,12 @@ def _extract(
     raw = np.vstack([vis_centre, proj_centre])
     if raw.shape[0] < 2:
         return LocalMap.empty(_join(note, "fewer than 2 centre points"))
-    steps = np.hypot(*np.diff(raw, axis=0).T)
-    keep = np.concatenate([[True], steps > _EPS])
-    n_vis = int(keep[: vis_centre.shape[0]].sum())
-    raw = raw[keep]
-    s_raw = np.concatenate([[0.0], np.cumsum(steps[steps > _EPS])])
-    total = float(s_raw[-1])
-    if raw.shape[0] < 2 or total <= _EPS:
+    s, centre, s_raw, keep = resample_centre(raw, p.centre_spacing, _EPS)
+    n_out = s.shape[0]
+    if n_out == 0:
         return LocalMap.empty(_join(note, "centre line has zero length"))
-    n_out = max(int(total / p.centre_spacing) + 1, 2)
-    s = np.linspace(0.0, total, n_out)
-    centre = np.column_stack([np.interp(s, s_raw, raw[:, 0]), np.interp(s, s_raw, raw[:, 1])])
+    n_vis = int(keep[: vis_centre.shape[0]].sum())
+    total = float(s_raw[-1])
     normals = _left_normals(centre)
 
     # The projected part starts after the last visible centre point.

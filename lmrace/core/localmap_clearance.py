@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["clear_corridor", "clear_widths", "scan_points"]
+__all__ = ["clear_corridor", "clear_widths"]
 
 
 def clear_widths(
@@ -94,37 +94,29 @@ def clear_corridor(
     Returns:
         (n, 2) widths (a new array; never wider than ``widths``).
     """
-    capped = np.array(widths, dtype=np.float64)
+    wide = np.ascontiguousarray(widths, dtype=np.float64)
+    capped = wide.copy()
     if mapped < 1:
         return capped
     capped[:mapped] = clear_widths(points[:mapped], widths[:mapped], obstacles, reach, band, slack)
-    short = least_width - capped.sum(axis=1)
-    cut = widths - capped
-    total = cut.sum(axis=1)
-    back = np.where(short > 0.0, np.minimum(short / np.maximum(total, 1e-12), 1.0), 0.0)
-    return capped + cut * back[:, None]
+    return _give_back(capped, wide, least_width)
 
 
 @njit(cache=True)
-def scan_points(
-    ranges: np.ndarray, cos: np.ndarray, sin: np.ndarray, lo: float, hi: float
-) -> np.ndarray:
-    """(p, 2) points z = r (cos θ, sin θ) of the beams with lo < r < hi (m), in beam order.
-
-    Args:
-        ranges: (b,) beam ranges (m); non-finite ones are skipped.
-        cos, sin: (b,) cosines and sines of the beam angles.
-        lo, hi: the open range interval kept (m).
-    """
-    out = np.empty((ranges.shape[0], 2))
-    p = 0
-    for j in range(ranges.shape[0]):
-        r = ranges[j]
-        if lo < r < hi:  # False for NaN and inf
-            out[p, 0] = r * cos[j]
-            out[p, 1] = r * sin[j]
-            p += 1
-    return out[:p]
+def _give_back(capped: np.ndarray, widths: np.ndarray, least_width: float) -> np.ndarray:
+    """``capped`` (n, 2) with the cuts ``widths - capped`` given back at each node in
+    proportion b = min((least_width - w_r - w_l) / Σ cut, 1) where the capped half-widths
+    add up to less than ``least_width`` (m)."""
+    out = np.empty_like(capped)
+    for i in range(capped.shape[0]):
+        short = least_width - (capped[i, 0] + capped[i, 1])
+        cut_r, cut_l = widths[i, 0] - capped[i, 0], widths[i, 1] - capped[i, 1]
+        back = 0.0
+        if short > 0.0:
+            back = min(short / max(cut_r + cut_l, 1e-12), 1.0)
+        out[i, 0] = capped[i, 0] + cut_r * back
+        out[i, 1] = capped[i, 1] + cut_l * back
+    return out
 
 
 @njit(cache=True)

@@ -82,9 +82,18 @@ def move(points: np.ndarray, motion: tuple[float, float, float]) -> np.ndarray:
             :func:`odometry_motion`).
     """
     dx, dy, dyaw = motion
-    c, s = math.cos(dyaw), math.sin(dyaw)
-    rel = points - np.array([dx, dy])
-    return np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]])
+    return _move(np.ascontiguousarray(points, dtype=float), dx, dy, math.cos(dyaw), math.sin(dyaw))
+
+
+@njit(cache=True)
+def _move(points: np.ndarray, dx: float, dy: float, c: float, s: float) -> np.ndarray:
+    """p' = R(-Δψ) (p - (Δx, Δy)) for every point (n, 2), with c, s = cos Δψ, sin Δψ."""
+    out = np.empty((points.shape[0], 2))
+    for i in range(points.shape[0]):
+        rx, ry = points[i, 0] - dx, points[i, 1] - dy
+        out[i, 0] = c * rx + s * ry
+        out[i, 1] = -s * rx + c * ry
+    return out
 
 
 @njit(cache=True)
@@ -104,6 +113,50 @@ def _project(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarr
         dist[i], s[i] = np.sqrt(d2), s_nodes[j] + t * np.sqrt(len2[j])
         interior[i] = 0.0 < s[i] < s_nodes[p - 1]
     return dist, s, interior
+
+
+_EXTENDS, _NOTHING_BEYOND, _CONTRADICTS = 0, 1, 2
+"""Verdicts of :func:`_join`."""
+
+
+@njit(cache=True)
+def _join(
+    centre: np.ndarray, mem_c: np.ndarray, tolerance: float, min_cos: float, margin: float,
+    max_extra: float,
+) -> tuple[int, np.ndarray]:
+    """Whether the memory centre line ``mem_c`` (p >= 2, 2) extends the new one ``centre``
+    (n >= 2, 2), and which of its points do: (verdict, take (p,) bool).
+
+    The new map's points are projected on the memory (arc length s_i, distance d_i): it
+    contradicts the new map if d_i > ``tolerance`` (m) where the projection is interior,
+    or if its direction where the new map ends is more than acos(``min_cos``) from the new
+    map's last chord. Otherwise the memory points beyond the end's projection s_e by more
+    than ``margin`` (m) and by at most ``max_extra`` (m) are taken, if there are any."""
+    take = np.zeros(mem_c.shape[0], dtype=np.bool_)
+    dist, s_new, interior = _project(centre, mem_c)
+    for i in range(dist.shape[0]):
+        if interior[i] and dist[i] > tolerance:
+            return _CONTRADICTS, take
+    p = mem_c.shape[0]
+    s_mem = np.zeros(p)
+    for j in range(p - 1):
+        step = np.hypot(mem_c[j + 1, 0] - mem_c[j, 0], mem_c[j + 1, 1] - mem_c[j, 1])
+        s_mem[j + 1] = s_mem[j] + step
+    s_end = s_new[s_new.shape[0] - 1]
+    if not interior[interior.shape[0] - 1] or not (s_mem > s_end + margin).any():
+        return _NOTHING_BEYOND, take
+    j = min(int(np.searchsorted(s_mem, s_end, side="right")) - 1, p - 2)
+    sx, sy = mem_c[j + 1, 0] - mem_c[j, 0], mem_c[j + 1, 1] - mem_c[j, 1]
+    n = centre.shape[0]
+    ex, ey = centre[n - 1, 0] - centre[n - 2, 0], centre[n - 1, 1] - centre[n - 2, 1]
+    cos = (sx * ex + sy * ey) / max(np.hypot(sx, sy) * np.hypot(ex, ey), _EPS)
+    if cos < min_cos:
+        return _CONTRADICTS, take
+    for k in range(p):
+        take[k] = s_mem[k] > s_end + margin and s_mem[k] - s_end <= max_extra
+    if not take.any():
+        return _NOTHING_BEYOND, take
+    return _EXTENDS, take
 
 
 def fuse(
@@ -133,24 +186,14 @@ def fuse(
     if memory is None or memory[0].shape[0] < 2 or centre.shape[0] < 2:
         return alone
     mem_c, mem_w = memory
-    dist, s_new, interior = _project(np.ascontiguousarray(centre), np.ascontiguousarray(mem_c))
-    if np.any(dist[interior] > tolerance):
-        return Fusion(centre, widths, 0, False)
-    seg = np.diff(mem_c, axis=0)
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    s_mem = np.concatenate([[0.0], np.cumsum(seg_len)])
-    beyond = s_mem > s_new[-1] + 0.5 * spacing
-    if not interior[-1] or not beyond.any():
-        return alone  # the new map reaches as far as the memory (or farther)
-    j = min(int(np.searchsorted(s_mem, s_new[-1], side="right")) - 1, seg.shape[0] - 1)
-    end_dir = centre[-1] - centre[-2]
-    cos = float(seg[j] @ end_dir) / max(seg_len[j] * float(np.hypot(*end_dir)), _EPS)
-    if cos < math.cos(max_heading):
-        return Fusion(centre, widths, 0, False)
     new_len = float(np.hypot(*np.diff(centre, axis=0).T).sum())
-    extra_s = s_mem[beyond] - s_new[-1]
-    keep = extra_s <= max_length - new_len
-    if not keep.any():
+    verdict, take = _join(
+        np.ascontiguousarray(centre), np.ascontiguousarray(mem_c), tolerance,
+        math.cos(max_heading), 0.5 * spacing, max_length - new_len,
+    )  # fmt: skip
+    if verdict == _CONTRADICTS:
+        return Fusion(centre, widths, 0, False)
+    if verdict == _NOTHING_BEYOND:
         return alone
-    tail_c, tail_w = mem_c[beyond][keep], mem_w[beyond][keep]
+    tail_c, tail_w = mem_c[take], mem_w[take]
     return Fusion(np.vstack([centre, tail_c]), np.vstack([widths, tail_w]), tail_c.shape[0], True)

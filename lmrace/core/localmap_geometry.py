@@ -1,10 +1,14 @@
-"""Compiled polyline kernels of the local-map extraction (:mod:`lmrace.core.localmap`),
-of the local planner's consistency term (:mod:`lmrace.core.mincurv.prior`) and anchoring
+"""Compiled polyline kernels of the local-map extraction (:mod:`lmrace.core.localmap`:
+scan points, candidate walls, resampling, pairs, projection, centre line), of the local
+planner (its corridor's scan points, the path's repeated nodes for the speed profile),
+its consistency term (:mod:`lmrace.core.mincurv.prior`) and anchoring
 (:func:`lmrace.core.mincurv.anchor_reference`), and of pure pursuit's nearest point.
 
 Each kernel is a loop over a few hundred points at most; compiled with numba
 (``cache=True``) it replaces a chain of small numpy calls whose fixed overhead dominated
-the extraction's time. Shapes: polylines are (n, 2) float arrays in metres.
+the planner's time. Each computes, operation for operation, what its numpy definition
+does (``tests/test_localmap.py`` checks them bit for bit), so the laps do not change.
+Shapes: polylines are (n, 2) float arrays in metres.
 """
 
 from __future__ import annotations
@@ -13,13 +17,21 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "drop_repeated_points",
     "left_normals",
+    "median_distance",
     "nearest_crossing",
     "nearest_indices",
     "nearest_on_segments",
+    "pick_walls",
+    "polyline_length",
+    "project_wall",
     "ray_hits",
+    "resample_centre",
     "resample_wall",
+    "scan_points",
     "split_candidates",
+    "visible_run",
 ]
 
 EPS = 1e-9
@@ -223,3 +235,201 @@ def split_candidates(
             count += 1
         lo = i
     return starts[:count], ends[:count], nearest[:count]
+
+
+@njit(cache=True)
+def scan_points(
+    ranges: np.ndarray, cos: np.ndarray, sin: np.ndarray, lo: float, hi: float,
+    rear_limit: float = -np.inf, rear_lateral_limit: float = np.inf,
+) -> np.ndarray:
+    """(p, 2) points z = r (cos θ, sin θ) of the beams with lo < r < hi (m) and a finite
+    angle, in beam order; with a ``rear_limit`` (m), only those with x > rear_limit and
+    (x > 0 or |y| < ``rear_lateral_limit``) (m).
+
+    Args:
+        ranges: (b,) beam ranges (m); non-finite ones are skipped.
+        cos, sin: (b,) cosines and sines of the beam angles.
+        lo, hi: the open range interval kept (m).
+    """
+    out = np.empty((ranges.shape[0], 2))
+    p = 0
+    for j in range(ranges.shape[0]):
+        r = ranges[j]
+        if not (lo < r < hi and np.isfinite(cos[j])):  # False for NaN and inf
+            continue
+        x, y = r * cos[j], r * sin[j]
+        if x > rear_limit and (x > 0.0 or abs(y) < rear_lateral_limit):
+            out[p, 0], out[p, 1] = x, y
+            p += 1
+    return out[:p]
+
+
+@njit(cache=True)
+def polyline_length(points: np.ndarray) -> float:
+    """Length (m) of the polyline (n >= 1, 2): the sum of its chords, in order."""
+    total = 0.0
+    for i in range(points.shape[0] - 1):
+        total += np.hypot(points[i + 1, 0] - points[i, 0], points[i + 1, 1] - points[i, 1])
+    return total
+
+
+@njit(cache=True)
+def visible_run(
+    long_b: np.ndarray, short_b: np.ndarray, k: np.ndarray, d2: np.ndarray, w_max: float,
+    clip_ends: bool,
+) -> tuple[int, int]:
+    """The first run ``i0 .. i1-1`` of long points paired with the short point ``k[i]``
+    (at squared distance ``d2[i]``) closer than ``w_max`` (m); with ``clip_ends``, pairs
+    whose long point lies beyond an end of the short wall (its nearest point is an end
+    point and it projects past it along the end chord) are invalid too, unless that
+    leaves none. ``i0 == i1 == 0`` when no pair is valid."""
+    n, q = long_b.shape[0], short_b.shape[0]
+    w2 = w_max * w_max
+    valid = d2 < w2
+    if clip_ends and q >= 2:
+        ex, ey = short_b[q - 1, 0] - short_b[q - 2, 0], short_b[q - 1, 1] - short_b[q - 2, 1]
+        sx, sy = short_b[1, 0] - short_b[0, 0], short_b[1, 1] - short_b[0, 1]
+        clipped = valid.copy()
+        for i in range(n):
+            if k[i] == q - 1:
+                beyond = (long_b[i, 0] - short_b[q - 1, 0]) * ex
+                beyond += (long_b[i, 1] - short_b[q - 1, 1]) * ey
+                if beyond > 0.0:
+                    clipped[i] = False
+            if k[i] == 0:
+                before = (long_b[i, 0] - short_b[0, 0]) * sx + (long_b[i, 1] - short_b[0, 1]) * sy
+                if before < 0.0:
+                    clipped[i] = False
+        if clipped.any():
+            valid = clipped
+    i0 = 0
+    while i0 < n and not valid[i0]:
+        i0 += 1
+    if i0 == n:
+        return 0, 0
+    i1 = i0
+    while i1 < n and valid[i1]:
+        i1 += 1
+    return i0, i1
+
+
+@njit(cache=True)
+def project_wall(
+    long_b: np.ndarray, normals: np.ndarray, i1: int, offset_by: float, guard: bool,
+    last_centre: np.ndarray, last_dir: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The long points from ``i1`` on (b, 2) and their offsets ``p + offset_by n`` (b, 2;
+    ``offset_by`` in m, signed towards the unseen wall), cut where the centre line
+    between them stops running with the long wall (a corner tighter than half the
+    width) and, with ``guard``, after dropping the leading pairs whose centre lies behind
+    ``last_centre`` along ``last_dir`` (the end of the visible centre line)."""
+    b = long_b.shape[0] - i1
+    rest = long_b[i1:].copy()
+    offset = np.empty((b, 2))
+    centre = np.empty((b, 2))
+    for j in range(b):
+        for c in range(2):
+            offset[j, c] = rest[j, c] + offset_by * normals[i1 + j, c]
+            centre[j, c] = 0.5 * (rest[j, c] + offset[j, c])
+    n_keep = b
+    for j in range(b - 1):
+        along = (centre[j + 1, 0] - centre[j, 0]) * (rest[j + 1, 0] - rest[j, 0])
+        along += (centre[j + 1, 1] - centre[j, 1]) * (rest[j + 1, 1] - rest[j, 1])
+        if not along > 0.0:
+            n_keep = j + 1
+            break
+    first = 0
+    if guard:
+        first = n_keep
+        for j in range(n_keep):
+            ahead = (centre[j, 0] - last_centre[0]) * last_dir[0]
+            ahead += (centre[j, 1] - last_centre[1]) * last_dir[1]
+            if ahead > 0.0:
+                first = j
+                break
+    return rest[first:n_keep], offset[first:n_keep]
+
+
+@njit(cache=True)
+def drop_repeated_points(
+    path: np.ndarray, min_step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nodes of the polyline ``path`` (n >= 1, 2) that lie more than ``min_step`` (m)
+    from the node before (the first always kept): (kept nodes (k, 2), their chord
+    lengths (k - 1,) (m), keep (n,) which nodes were kept)."""
+    n = path.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    ds = np.empty(max(n - 1, 0))
+    if n == 0:
+        return path.copy(), ds, keep
+    keep[0] = True
+    count = 0
+    for i in range(1, n):
+        step = np.hypot(path[i, 0] - path[i - 1, 0], path[i, 1] - path[i - 1, 1])
+        if step > min_step:
+            keep[i] = True
+            ds[count] = step
+            count += 1
+    return path[keep], ds[:count].copy(), keep
+
+
+@njit(cache=True)
+def median_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The median of the distances |a_i - b_i| (m) of the pairs (n >= 1, 2)."""
+    n = a.shape[0]
+    lengths = np.empty(n)
+    for i in range(n):
+        lengths[i] = np.hypot(a[i, 0] - b[i, 0], a[i, 1] - b[i, 1])
+    lengths.sort()
+    return 0.5 * (lengths[n // 2] + lengths[(n - 1) // 2])
+
+
+@njit(cache=True)
+def pick_walls(nearest: np.ndarray, first_last: bool) -> tuple[int, int]:
+    """Indices (right, left; -1: none) of the candidate walls whose nearest points
+    ``nearest`` (c >= 1, 2) are (squared distance m^2, lateral coordinate y m): the
+    candidate nearest the car on each side (y < 0 right, y > 0 left, the first on ties),
+    or with ``first_last`` the first candidate if it is on the right and the last if it
+    is on the left."""
+    c = nearest.shape[0]
+    if first_last:
+        return (0 if nearest[0, 1] < 0.0 else -1), (c - 1 if nearest[c - 1, 1] > 0.0 else -1)
+    r_idx = l_idx = -1
+    for i in range(c):
+        d2, y = nearest[i, 0], nearest[i, 1]
+        if y < 0.0 and (r_idx < 0 or d2 < nearest[r_idx, 0]):
+            r_idx = i
+        elif y > 0.0 and (l_idx < 0 or d2 < nearest[l_idx, 0]):
+            l_idx = i
+    return r_idx, l_idx
+
+
+@njit(cache=True)
+def resample_centre(
+    raw: np.ndarray, spacing: float, eps: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The centre line through the midpoints ``raw`` (m >= 1, 2), repeated points (chords
+    of at most ``eps`` m) dropped, resampled at ``floor(L / spacing) + 1`` (at least 2)
+    equally spaced arc lengths (``np.linspace``, then ``np.interp``).
+
+    Returns:
+        (s (n,) resampled arc lengths, centre (n, 2), s_raw (m',) arc length of the kept
+        midpoints, keep (m,) which midpoints were kept); n == 0 when fewer than 2
+        midpoints remain or the line has no length."""
+    kept, ds, keep = drop_repeated_points(raw, eps)
+    s_raw = np.zeros(kept.shape[0])
+    for i in range(ds.shape[0]):
+        s_raw[i + 1] = s_raw[i] + ds[i]
+    if kept.shape[0] < 2 or s_raw[-1] <= eps:
+        return np.zeros(0), np.zeros((0, 2)), s_raw, keep
+    total = s_raw[-1]
+    n_out = max(int(total / spacing) + 1, 2)
+    step_s = total / (n_out - 1)
+    s = np.empty(n_out)
+    for i in range(n_out):
+        s[i] = i * step_s + 0.0
+    s[n_out - 1] = total
+    centre = np.empty((n_out, 2))
+    centre[:, 0] = np.interp(s, s_raw, kept[:, 0])
+    centre[:, 1] = np.interp(s, s_raw, kept[:, 1])
+    return s, centre, s_raw, keep

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 __all__ = ["hidden_corner"]
 
@@ -58,20 +59,49 @@ def hidden_corner(
     """
     if length <= 0 or centre.shape[0] < 3:
         return centre, widths
-    seg = np.diff(centre, axis=0)
-    ds = np.hypot(seg[:, 0], seg[:, 1])
-    psi = np.arctan2(seg[:, 1], seg[:, 0])
-    from_end = np.cumsum(ds[::-1])
-    j = max(seg.shape[0] - 1 - int(np.searchsorted(from_end, window)), 0)
-    turn = (psi[-1] - psi[j] + math.pi) % (2.0 * math.pi) - math.pi
+    centre = np.ascontiguousarray(centre, dtype=float)
+    psi_j, psi_e = _end_headings(centre, window)
+    turn = (psi_e - psi_j + math.pi) % (2.0 * math.pi) - math.pi
     if abs(turn) < min_turn:
         return centre, widths
     k = math.copysign(kappa, turn)
     n = max(int(round(length / spacing)), 1)
-    u = spacing * np.arange(1, n + 1)
-    psi_e = psi[-1]
-    arc = np.column_stack(
-        [np.sin(psi_e + k * u) - math.sin(psi_e), math.cos(psi_e) - np.cos(psi_e + k * u)]
-    )
-    points = centre[-1] + arc / k
-    return np.vstack([centre, points]), np.vstack([widths, np.repeat(widths[-1:], n, axis=0)])
+    return _append_arc(centre, np.ascontiguousarray(widths, dtype=float), psi_e, k, spacing, n)
+
+
+@njit(cache=True)
+def _end_headings(centre: np.ndarray, window: float) -> tuple[float, float]:
+    """(psi_j, psi_{m-1}) of (turn): the headings of the chord ``window`` (m) before the
+    end of ``centre`` (m >= 3, 2) and of its last chord (rad)."""
+    last = centre.shape[0] - 2  # the last chord's index
+    from_end = 0.0
+    back = 0  # chords summed from the end before reaching the window
+    while back <= last:
+        i = last - back
+        from_end += np.hypot(centre[i + 1, 0] - centre[i, 0], centre[i + 1, 1] - centre[i, 1])
+        if from_end >= window:
+            break
+        back += 1
+    j = max(last - back, 0)
+    psi_j = np.arctan2(centre[j + 1, 1] - centre[j, 1], centre[j + 1, 0] - centre[j, 0])
+    psi_e = np.arctan2(centre[last + 1, 1] - centre[last, 1], centre[last + 1, 0] - centre[last, 0])
+    return psi_j, psi_e
+
+
+@njit(cache=True)
+def _append_arc(
+    centre: np.ndarray, widths: np.ndarray, psi_e: float, k: float, spacing: float, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``centre`` (m, 2) and ``widths`` (m, 2) with n points of (arc) appended at
+    u = spacing, 2 spacing, ... (m), each with the last half-widths."""
+    m = centre.shape[0]
+    out_c, out_w = np.empty((m + n, 2)), np.empty((m + n, 2))
+    out_c[:m], out_w[:m] = centre, widths
+    ex, ey = centre[m - 1, 0], centre[m - 1, 1]
+    s_e, c_e = np.sin(psi_e), np.cos(psi_e)
+    for i in range(n):
+        u = spacing * (i + 1.0)
+        out_c[m + i, 0] = ex + (np.sin(psi_e + k * u) - s_e) / k
+        out_c[m + i, 1] = ey + (c_e - np.cos(psi_e + k * u)) / k
+        out_w[m + i, 0], out_w[m + i, 1] = widths[m - 1, 0], widths[m - 1, 1]
+    return out_c, out_w

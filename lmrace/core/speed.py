@@ -198,11 +198,38 @@ def lateral_limit(
     kappa: np.ndarray, params: SpeedParams, mu: np.ndarray | None = None
 ) -> np.ndarray:
     """v_lat,i = min(sqrt(μ_i a_y,max / |κ_i|), v_max), (N,) m/s."""
-    k = np.abs(np.asarray(kappa, dtype=float))
-    m = np.full(k.shape, params.mu) if mu is None else np.asarray(mu, dtype=float)
-    with np.errstate(divide="ignore"):
-        v = np.sqrt(m * params.ay_max / k)
-    return np.minimum(v, params.v_max)
+    k = np.ascontiguousarray(kappa, dtype=float)
+    m = np.full(k.shape, params.mu) if mu is None else np.ascontiguousarray(mu, dtype=float)
+    return _lateral(k, m, params.ay_max, params.v_max)
+
+
+@njit(cache=True, error_model="numpy")
+def _lateral(kappa: np.ndarray, mu: np.ndarray, ay: float, v_max: float) -> np.ndarray:
+    """(lateral) per point: sqrt(μ_i a_y / |κ_i|), capped at v_max (v_max where κ = 0)."""
+    out = np.empty(kappa.size)
+    for i in range(kappa.size):
+        v = np.sqrt(mu[i] * ay / abs(kappa[i]))
+        out[i] = v_max if v > v_max else v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _times(
+    v: np.ndarray, ds: np.ndarray, closed: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time) a_x (N,), Δt (elements) and the time t (N,) at every point of a profile v
+    (N,) over elements ``ds``; an open segment's last a_x is 0."""
+    n = v.size
+    a_x = np.zeros(n)
+    dt = np.empty(ds.size)
+    t = np.zeros(n)
+    for i in range(ds.size):
+        v0, v1 = v[i], v[(i + 1) % n]
+        a_x[i] = (v1 * v1 - v0 * v0) / (2.0 * ds[i])
+        dt[i] = 2.0 * ds[i] / (v0 + v1)
+        if i + 1 < n:
+            t[i + 1] = t[i] + dt[i]
+    return a_x, dt, t
 
 
 def speed_profile(
@@ -254,7 +281,6 @@ def speed_profile(
         v_loop = np.empty(n)
         v_loop[order[:-1]] = v[:-1]
         v = v_loop
-        v_next = np.roll(v, -1)
     else:
         v = v_lat.copy()
         if v_start is not None:
@@ -262,11 +288,5 @@ def speed_profile(
         if v_end is not None:
             v[-1] = min(v[-1], float(v_end))
         _passes(v, k, d, m, *args)
-        v_next = v[1:]
-    v_now = v if closed else v[:-1]
-    a_el = (v_next**2 - v_now**2) / (2.0 * d)
-    with np.errstate(divide="ignore"):
-        dt = 2.0 * d / (v_now + v_next)
-    a_x = a_el if closed else np.concatenate([a_el, [0.0]])
-    t = np.concatenate([[0.0], np.cumsum(dt)])[:n]
+    a_x, dt, t = _times(v, d, closed)
     return SpeedProfile(v=v, a_x=a_x, dt=dt, t=t, lap_time=float(np.sum(dt)))

@@ -57,6 +57,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numba import njit
 
 from lmrace.core.localmap_geometry import nearest_on_segments
 from lmrace.core.mincurv.linearise import (
@@ -158,21 +159,46 @@ def anchor_reference(
     Returns:
         (points, widths) of the anchored reference, (M, 2) each.
     """
-    pts = np.asarray(points, dtype=float)
-    wid = np.asarray(widths, dtype=float)
-    car = np.asarray(position, dtype=float)
-    seg = pts[1:] - pts[:-1]
-    len2 = seg[:, 0] ** 2 + seg[:, 1] ** 2
+    pts = np.ascontiguousarray(points, dtype=float)
+    wid = np.ascontiguousarray(widths, dtype=float)
+    cx, cy = (float(v) for v in np.asarray(position, dtype=float).reshape(2))
+    if min_gap is None:
+        seg = pts[1:] - pts[:-1]
+        min_gap = 0.5 * float(np.mean(np.sqrt(seg[:, 0] ** 2 + seg[:, 1] ** 2)))
+    return _anchor(pts, wid, cx, cy, float(min_gap))
+
+
+@njit(cache=True)
+def _anchor(
+    pts: np.ndarray, wid: np.ndarray, cx: float, cy: float, gap: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`anchor_reference` with the gap given (m): the car (cx, cy) projected on the
+    polyline ``pts`` (n, 2) at arc length s_car, the nodes with s > s_car + gap kept, the
+    car prepended with the widths ``wid`` (n, 2) at its projection shifted by its lateral
+    offset d (> 0 left): (w_r + d, w_l - d)."""
+    n = pts.shape[0]
+    start, seg = pts[:-1], pts[1:] - pts[:-1]
+    len2 = seg[:, 0] * seg[:, 0] + seg[:, 1] * seg[:, 1]
     seg_len = np.sqrt(len2)
-    i, t, _ = nearest_on_segments(pts[:-1], seg, len2, float(car[0]), float(car[1]))
-    s_nodes = np.concatenate([[0.0], np.cumsum(seg_len)])
+    i, t, _ = nearest_on_segments(start, seg, len2, cx, cy)
+    s_nodes = np.zeros(n)
+    for j in range(n - 1):
+        s_nodes[j + 1] = s_nodes[j] + seg_len[j]
     s_car = s_nodes[i] + t * seg_len[i]
-    gap = 0.5 * float(np.mean(seg_len)) if min_gap is None else min_gap
     keep = s_nodes > s_car + gap
-    rel = car - pts[i]
-    d = float(seg[i, 0] * rel[1] - seg[i, 1] * rel[0]) / seg_len[i]
-    w_car = wid[i] + t * (wid[i + 1] - wid[i]) + np.array([d, -d])
-    return np.vstack([car[None, :], pts[keep]]), np.vstack([w_car[None, :], wid[keep]])
+    m = int(keep.sum()) + 1
+    out_p, out_w = np.empty((m, 2)), np.empty((m, 2))
+    d = (seg[i, 0] * (cy - pts[i, 1]) - seg[i, 1] * (cx - pts[i, 0])) / seg_len[i]
+    out_p[0, 0], out_p[0, 1] = cx, cy
+    out_w[0, 0] = wid[i, 0] + t * (wid[i + 1, 0] - wid[i, 0]) + d
+    out_w[0, 1] = wid[i, 1] + t * (wid[i + 1, 1] - wid[i, 1]) + -d
+    k = 1
+    for j in range(n):
+        if keep[j]:
+            out_p[k, 0], out_p[k, 1] = pts[j, 0], pts[j, 1]
+            out_w[k, 0], out_w[k, 1] = wid[j, 0], wid[j, 1]
+            k += 1
+    return out_p, out_w
 
 
 def _pick_backend(n: int, params: MinCurvParams) -> str:

@@ -282,8 +282,7 @@ def linearise(
     dx, dy = d1[:, 0] / den, d1[:, 1] / den
     kref = dx * d2[:, 1] - dy * d2[:, 0]
     if dense:
-        # E_ij = (∂M_i/∂x_j) (dx_i n_y,j - dy_i n_x,j), with ∂M_i/∂x_j = W_ij (moment form)
-        e = w[:, :n] * (np.outer(dx, nrm[:, 1]) - np.outer(dy, nrm[:, 0]))
+        e = _sensitivity(np.ascontiguousarray(w), dx, dy, np.ascontiguousarray(nrm), n)
         return Linearisation(pts, nrm, closed, kref, d1, dx, dy, E=e, heads=heads)
     pieces = {
         "A": a,
@@ -294,6 +293,19 @@ def linearise(
         "B": lay.B,
     }
     return Linearisation(pts, nrm, closed, kref, d1, dx, dy, sparse=pieces, heads=heads)
+
+
+@njit(cache=True)
+def _sensitivity(
+    w: np.ndarray, dx: np.ndarray, dy: np.ndarray, nrm: np.ndarray, n: int
+) -> np.ndarray:
+    """E (n, n): E_ij = (∂M_i/∂x_j) (dx_i n_y,j - dy_i n_x,j), with ∂M_i/∂x_j = W_ij (the
+    moment form's first n columns)."""
+    e = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            e[i, j] = w[i, j] * (dx[i] * nrm[j, 1] - dy[i] * nrm[j, 0])
+    return e
 
 
 def _kappa_lin_sparse(lin: Linearisation, alpha: np.ndarray) -> np.ndarray:

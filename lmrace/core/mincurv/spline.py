@@ -41,11 +41,15 @@ from lmrace.core.mincurv.errors import DegenerateReferenceError
 __all__ = ["spline_curvature", "spline_derivatives"]
 
 
+@njit(cache=True)
 def _chords(points: np.ndarray, closed: bool) -> np.ndarray:
     """Chord lengths Δs of the S segments (closing chord last when closed), (S,)."""
-    nxt = np.roll(points, -1, axis=0) if closed else points[1:]
-    base = points if closed else points[:-1]
-    return np.hypot(nxt[:, 0] - base[:, 0], nxt[:, 1] - base[:, 1])
+    n = points.shape[0]
+    out = np.empty(n if closed else max(n - 1, 0))
+    for i in range(out.size):
+        j = (i + 1) % n
+        out[i] = np.hypot(points[j, 0] - points[i, 0], points[j, 1] - points[i, 1])
+    return out
 
 
 def _sigma(chords: np.ndarray, closed: bool, scaling: str) -> np.ndarray:
@@ -265,12 +269,26 @@ def _moment_d1(
 ) -> np.ndarray:
     """Node first derivatives x'_u (N, 2) from nodes, knot spacings and moments."""
     if closed:
-        dx = (np.roll(x, -1, axis=0) - x) / h[:, None]
-        return dx - h[:, None] * (2.0 * m + np.roll(m, -1, axis=0)) / 6.0
-    dx = (x[1:] - x[:-1]) / h[:, None]
-    d1 = dx - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
+        return _moment_d1_kernel(x, h, m, True, np.zeros(2))
     assert g_e is not None
-    return np.vstack([d1, g_e[None, :]])
+    return _moment_d1_kernel(x, h, m, False, np.ascontiguousarray(g_e, dtype=float))
+
+
+@njit(cache=True)
+def _moment_d1_kernel(
+    x: np.ndarray, h: np.ndarray, m: np.ndarray, closed: bool, g_e: np.ndarray
+) -> np.ndarray:
+    """x'_u,i = (x_{i+1} - x_i) / h_i - h_i (2 M_i + M_{i+1}) / 6 for the S segments
+    (wrapping when closed), then g_e at the last node when open, (N, 2)."""
+    n = x.shape[0]
+    out = np.empty((n, 2))
+    for i in range(h.size):
+        j = (i + 1) % n
+        for c in range(2):
+            out[i, c] = (x[j, c] - x[i, c]) / h[i] - h[i] * (2.0 * m[i, c] + m[j, c]) / 6.0
+    if not closed:
+        out[n - 1, 0], out[n - 1, 1] = g_e[0], g_e[1]
+    return out
 
 
 def _knots(chords: np.ndarray, scaling: str) -> np.ndarray:
@@ -370,7 +388,11 @@ def spline_curvature(points: np.ndarray, closed: bool, **spline_options: object)
     return _curvature(d1, d2)
 
 
+@njit(cache=True)
 def _normals_from_d1(d1: np.ndarray) -> np.ndarray:
     """Unit left normals (-y', x')/|P'| from the node first derivatives, (N, 2)."""
-    nrm = np.hypot(d1[:, 0], d1[:, 1])
-    return np.stack([-d1[:, 1] / nrm, d1[:, 0] / nrm], axis=1)
+    out = np.empty((d1.shape[0], 2))
+    for i in range(d1.shape[0]):
+        nrm = np.hypot(d1[i, 0], d1[i, 1])
+        out[i, 0], out[i, 1] = -d1[i, 1] / nrm, d1[i, 0] / nrm
+    return out

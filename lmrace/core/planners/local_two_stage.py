@@ -134,8 +134,9 @@ import numpy as np
 
 from lmrace.core.config import PlannerConfig
 from lmrace.core.localmap import LocalMap, LocalMapParams, extract
-from lmrace.core.localmap_clearance import clear_corridor, scan_points
+from lmrace.core.localmap_clearance import clear_corridor
 from lmrace.core.localmap_fusion import fuse, move, odometry_motion
+from lmrace.core.localmap_geometry import drop_repeated_points, scan_points
 from lmrace.core.localmap_horizon import hidden_corner
 from lmrace.core.mincurv import (
     CrossedNormalsError,
@@ -164,6 +165,9 @@ REPAIR_MARGIN = 0.05
 
 REPAIR_SHARE = 0.8
 """Crossed corridor segments are cut to this share of their offset to the crossing (-)."""
+
+REPEAT_DISTANCE = 1e-6
+"""Path nodes closer than this to the one before are dropped for the speed profile (m)."""
 
 PLANNER_LOCALMAP = LocalMapParams(w_max=3.0, width_source="measured")
 """The planner's local-map thresholds: Algorithm 1's defaults except that the unseen wall
@@ -626,10 +630,7 @@ class LocalTwoStage:
     ) -> tuple[np.ndarray, float]:
         """Open forward-backward profile on ``path`` from the measured ``speed``;
         ``kappa_spline`` (n,): the QP's exact curvature at the nodes, if there is one."""
-        seg = np.diff(path, axis=0)
-        ds = np.hypot(seg[:, 0], seg[:, 1])
-        keep = np.concatenate([[True], ds > 1e-6])
-        path, ds = path[keep], ds[ds > 1e-6]
+        path, ds, keep = drop_repeated_points(np.ascontiguousarray(path), REPEAT_DISTANCE)
         if path.shape[0] < 2:
             raise TrajoptError("path too short for a speed profile")
         _, kappa = numerical_heading_curvature(
@@ -650,7 +651,9 @@ class LocalTwoStage:
             v_start=max(float(speed), 0.0) if self.config.start_speed == "measured" else None,
             v_end=self.v_end,
         )
-        speeds = np.zeros(keep.size)
+        if keep.all():
+            return prof.v, prof.lap_time
+        speeds = np.zeros(keep.size)  # a dropped point takes the speed of the one before
         speeds[keep] = prof.v
         speeds[~keep] = prof.v[np.cumsum(keep)[~keep] - 1]
         return speeds, prof.lap_time
