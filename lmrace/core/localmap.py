@@ -238,7 +238,9 @@ def _frozen(array: ArrayLike, dtype: type = np.float64) -> NDArray:
 
 _EMPTY_1 = _frozen(np.zeros(0))
 _EMPTY_2 = _frozen(np.zeros((0, 2)))
-_ZERO_2 = _frozen(np.zeros(2))
+_ZERO_2 = np.zeros(2)
+"""A placeholder point for the compiled projection when it has no guard (writable, as the
+points it stands for: a read-only array would compile the kernel a second time)."""
 _EMPTY_22 = _frozen(np.zeros((0, 2, 2)))
 _EMPTY_B = _frozen(np.zeros(0, dtype=bool), dtype=bool)
 
