@@ -644,9 +644,8 @@ def test_the_compiled_spline_and_profile_steps_match_their_numpy_definitions(clo
     geometry give, bit for bit, what their numpy definitions give."""
     from lmrace.core.control import path_segments
     from lmrace.core.mincurv.linearise import _sensitivity
-    from lmrace.core.mincurv.spline import _chords, _moment_d1, _normals_from_d1
-    from lmrace.core.speed import SpeedParams, _lateral, _times
-    from lmrace.core.trajopt import _chord_lengths
+    from lmrace.core.mincurv.spline import _moment_d1, _normals_from_d1, chord_lengths
+    from lmrace.core.speed import SpeedParams, _lateral, _times, lateral_limit
 
     rng = np.random.default_rng(7)
     n = 40
@@ -654,10 +653,7 @@ def test_the_compiled_spline_and_profile_steps_match_their_numpy_definitions(clo
     nxt = np.roll(pts, -1, axis=0) if closed else pts[1:]
     base = pts if closed else pts[:-1]
     chords = np.hypot(nxt[:, 0] - base[:, 0], nxt[:, 1] - base[:, 1])
-    np.testing.assert_array_equal(_chords(pts, closed), chords)
-    seg_len, s = _chord_lengths(pts, closed)
-    np.testing.assert_array_equal(seg_len, chords)
-    np.testing.assert_array_equal(s, np.concatenate([[0.0], np.cumsum(chords)]))
+    np.testing.assert_array_equal(chord_lengths(pts, closed), chords)
     segs = path_segments(pts, closed)
     direction = nxt - base
     np.testing.assert_array_equal(segs.direction, direction)
@@ -688,6 +684,7 @@ def test_the_compiled_spline_and_profile_steps_match_their_numpy_definitions(clo
     with np.errstate(divide="ignore"):
         v_lat = np.minimum(np.sqrt(mu * prm.ay_max / np.abs(kappa)), prm.v_max)
     np.testing.assert_array_equal(_lateral(kappa, mu, prm.ay_max, prm.v_max), v_lat)
+    np.testing.assert_array_equal(lateral_limit(kappa.reshape(4, 10), prm), v_lat.reshape(4, 10))
     v = rng.uniform(1.0, 8.0, n)
     v_next = np.roll(v, -1) if closed else v[1:]
     v_now = v if closed else v[:-1]

@@ -198,9 +198,11 @@ def lateral_limit(
     kappa: np.ndarray, params: SpeedParams, mu: np.ndarray | None = None
 ) -> np.ndarray:
     """v_lat,i = min(sqrt(μ_i a_y,max / |κ_i|), v_max), (N,) m/s."""
-    k = np.ascontiguousarray(kappa, dtype=float)
-    m = np.full(k.shape, params.mu) if mu is None else np.ascontiguousarray(mu, dtype=float)
-    return _lateral(k, m, params.ay_max, params.v_max)
+    k = np.asarray(kappa, dtype=float)
+    m = np.full(k.shape, params.mu) if mu is None else np.broadcast_to(mu, k.shape)
+    flat_k = np.ascontiguousarray(k.reshape(-1))
+    flat_m = np.ascontiguousarray(m, dtype=float).reshape(-1)
+    return _lateral(flat_k, flat_m, params.ay_max, params.v_max).reshape(k.shape)
 
 
 @njit(cache=True, error_model="numpy")

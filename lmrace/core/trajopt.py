@@ -72,6 +72,7 @@ from lmrace.core.mincurv import (
     spline_curvature,
     spline_derivatives,
 )
+from lmrace.core.mincurv.spline import chord_lengths
 from lmrace.core.speed import SpeedParams, SpeedProfile, lateral_limit, speed_profile
 from lmrace.core.track import Track
 
@@ -285,27 +286,12 @@ def numerical_heading_curvature(
         (psi, kappa), each (N,): heading from +x (rad) and curvature (1/m).
     """
     p = np.ascontiguousarray(points, dtype=float)
-    seg_len, s = _chord_lengths(p, closed)
+    seg_len = chord_lengths(p, closed)
+    s = np.concatenate([[0.0], np.cumsum(seg_len)])
     spacing = float(np.mean(seg_len))
     k_psi = max(int(round(psi_window / spacing)), 1)
     k_kap = max(int(round(kappa_window / spacing)), 1)
     return _chord_heading_curvature(p, s, closed, k_psi, k_kap)
-
-
-@njit(cache=True)
-def _chord_lengths(p: np.ndarray, closed: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Chord lengths of the (N, 2) points, (N,) closed (the last closes the loop) or
-    (N - 1,) open, and the arc length at each point from the first, plus the loop's length
-    when closed (m)."""
-    n = p.shape[0]
-    m = n if closed else n - 1
-    seg_len = np.empty(m)
-    s = np.zeros(m + 1)
-    for i in range(m):
-        j = (i + 1) % n
-        seg_len[i] = np.hypot(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1])
-        s[i + 1] = s[i] + seg_len[i]
-    return seg_len, s
 
 
 @njit(cache=True, error_model="numpy")

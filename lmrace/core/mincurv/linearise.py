@@ -44,7 +44,6 @@ from lmrace.core.mincurv.errors import CrossedNormalsError, TooNarrowError
 from lmrace.core.mincurv.params import MinCurvParams
 from lmrace.core.mincurv.spline import (
     _check_points,
-    _chords,
     _end_tangents,
     _knots,
     _Layout,
@@ -52,6 +51,7 @@ from lmrace.core.mincurv.spline import (
     _moment_spline,
     _normals_from_d1,
     _sigma,
+    chord_lengths,
 )
 
 __all__ = [
@@ -237,7 +237,7 @@ def _prepare(
 ) -> tuple[_Layout, np.ndarray, np.ndarray | None, bool]:
     pts = _check_points(points, closed)
     lay = _layout(pts.shape[0], closed)
-    chords = _chords(pts, closed)
+    chords = chord_lengths(pts, closed)
     sigma = _sigma(chords, closed, params.spline_scaling)
     heads = None
     if not closed:
@@ -270,7 +270,7 @@ def linearise(
     pts = np.asarray(points, dtype=float)
     n = lay.n
     if dense:
-        h = _knots(_chords(pts, closed), params.spline_scaling)
+        h = _knots(chord_lengths(pts, closed), params.spline_scaling)
         w, d1, d2 = _moment_spline(pts, closed, h, heads)
     else:
         a = lay.matrix(sigma)

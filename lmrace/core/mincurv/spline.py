@@ -38,11 +38,11 @@ from scipy.sparse.linalg import splu
 
 from lmrace.core.mincurv.errors import DegenerateReferenceError
 
-__all__ = ["spline_curvature", "spline_derivatives"]
+__all__ = ["chord_lengths", "spline_curvature", "spline_derivatives"]
 
 
 @njit(cache=True)
-def _chords(points: np.ndarray, closed: bool) -> np.ndarray:
+def chord_lengths(points: np.ndarray, closed: bool) -> np.ndarray:
     """Chord lengths Δs of the S segments (closing chord last when closed), (S,)."""
     n = points.shape[0]
     out = np.empty(n if closed else max(n - 1, 0))
@@ -333,7 +333,7 @@ def _check_points(points: np.ndarray, closed: bool) -> np.ndarray:
         raise ValueError("points must have shape (n, 2)")
     if pts.shape[0] < (3 if closed else 2):
         raise DegenerateReferenceError("too few points for a spline")
-    if np.any(_chords(pts, closed) <= 0.0):
+    if np.any(chord_lengths(pts, closed) <= 0.0):
         raise DegenerateReferenceError("the reference repeats a point")
     return pts
 
@@ -360,7 +360,7 @@ def spline_derivatives(
     """
     pts = _check_points(points, closed)
     lay = _layout(pts.shape[0], closed)
-    chords = _chords(pts, closed)
+    chords = chord_lengths(pts, closed)
     sigma = _sigma(chords, closed, spline_scaling)
     if closed:
         coef = splu(lay.matrix(sigma)).solve(lay.rhs(pts, None))
