@@ -67,7 +67,8 @@ def test_seed_1_laps_on_aut_are_those_of_wave_1(real_maps_dir, planner, tmp_path
     """The seed-1 laps on aut, laps.csv's wave-1 columns, bit for bit: a change of behaviour
     shows here, and a deliberate one updates the fixture (the local planner's hidden
     corner, scan clearance, one-sided cut of crossed corridors, speed command, curvature
-    window and width memory; the global planner's steering cap). The laps are raced by
+    window, width memory and the repair of a QP on which DAQP cycled; the global
+    planner's steering cap). The laps are raced by
     ``lmrace race`` in a process of its own under :data:`PINNED_NUMERICS`."""
     out = tmp_path / "run"
     command = [

@@ -174,8 +174,23 @@ def _solve_daqp(
     x, _, flag, _ = daqp.solve(p_dense, q, e, upper, lower, sense)
     if flag in DAQP_OPTIMAL:
         return np.asarray(x, dtype=float), "daqp: optimal"
+    if flag != DAQP_INFEASIBLE and not _daqp_feasible(e, upper, lower, sense):
+        flag = DAQP_INFEASIBLE
     status = "primal infeasible" if flag == DAQP_INFEASIBLE else f"exit flag {flag}"
     raise _status_error(status, "daqp")
+
+
+def _daqp_feasible(e: np.ndarray, upper: np.ndarray, lower: np.ndarray, sense: np.ndarray) -> bool:
+    """Whether the constraints of a DAQP problem have a point at all: min ½‖α‖² over them.
+
+    DAQP's active set can cycle (exit flag -2) on a QP whose constraints are infeasible
+    but ill-conditioned (an impossible curvature bound on a ring): the best-conditioned
+    QP over the same constraints tells an infeasible problem from a solver failure."""
+    import daqp
+
+    n = e.shape[1]
+    _, _, flag, _ = daqp.solve(np.eye(n), np.zeros(n), e, upper, lower, sense)
+    return flag != DAQP_INFEASIBLE
 
 
 def _osqp_status(res: object, name: str) -> str:
