@@ -272,7 +272,9 @@ def speed_profile(
     if np.any(d <= 0.0):
         raise ValueError("element lengths must be positive")
     m = np.full(n, prm.mu) if mu is None else np.ascontiguousarray(mu, dtype=float)
-    v_lat = lateral_limit(k, prm, m)
+    if m.shape != (n,):
+        raise ValueError(f"mu must have {n} elements, got shape {m.shape}")
+    v_lat = _lateral(k, m, prm.ay_max, prm.v_max)  # (lateral), on contiguous arrays
     drag = prm.drag_coeff / prm.mass
     args = (prm.ax_max, prm.ay_max, prm.a_machine, prm.exponent, drag)
     if closed:

@@ -362,11 +362,12 @@ def _reduced_data(
     n = e.shape[0]
     w, shift = _cost_terms(lin, params)
     p_dense = 2.0 * w * (e.T @ e)
-    p_dense[np.diag_indices(n)] += 2.0 * params.ridge
+    diagonal = p_dense.reshape(-1)[:: n + 1]  # a view of P's diagonal
+    diagonal += 2.0 * params.ridge
     q = 2.0 * w * shift * (e.T @ lin.kappa_ref)
     if prior is not None:
         weights, offsets = prior
-        p_dense[np.diag_indices(n)] += 2.0 * weights
+        diagonal += 2.0 * weights
         q = q - 2.0 * weights * offsets
     inf = np.inf
     kb = params.kappa_bound
