@@ -26,7 +26,7 @@ import numpy as np
 
 from lmrace.core.config import LidarConfig
 from lmrace.core.localmap import DEFAULT_PARAMS, LocalMapParams, extract
-from lmrace.core.planners.local_two_stage import PLANNER_LOCALMAP
+from lmrace.core.planners.local_two_stage_config import PLANNER_LOCALMAP
 
 NOISE_STD = LidarConfig().noise_std
 WARMUP = 50

@@ -460,7 +460,7 @@ def test_wide_track_stays_visible_with_the_planner_thresholds():
     """Walls 2.5 m apart (the public F1TENTH tracks measure 2.45-2.52 m between their
     walls): at the author's w_max of 2.5 m the visible run breaks wherever noise pushes a
     pair over it; at 3 m the whole corridor is visible."""
-    from lmrace.core.planners.local_two_stage import PLANNER_LOCALMAP
+    from lmrace.core.planners.local_two_stage_config import PLANNER_LOCALMAP
 
     rng = np.random.default_rng(3)
     walls = [line(-5.0, -1.25, 20.0, -1.25), line(-5.0, 1.25, 20.0, 1.25)]

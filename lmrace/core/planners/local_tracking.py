@@ -39,7 +39,7 @@ from lmrace.core.control import (
 )
 
 if TYPE_CHECKING:
-    from lmrace.core.planners.local_two_stage import LocalTwoStageConfig
+    from lmrace.core.planners.local_two_stage_config import LocalTwoStageConfig
 
 __all__ = ["pursue", "shape_speed"]
 
