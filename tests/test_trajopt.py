@@ -643,8 +643,9 @@ def test_the_compiled_spline_and_profile_steps_match_their_numpy_definitions(clo
     """The compiled steps of the QP's linearisation, of the speed profile and of the path
     geometry give, bit for bit, what their numpy definitions give."""
     from lmrace.core.control import path_segments
+    from lmrace.core.localmap_geometry import chord_lengths
     from lmrace.core.mincurv.linearise import _sensitivity
-    from lmrace.core.mincurv.spline import _moment_d1, _normals_from_d1, chord_lengths
+    from lmrace.core.mincurv.spline import _moment_d1, _normals_from_d1
     from lmrace.core.speed import SpeedParams, _lateral, _times, lateral_limit
 
     rng = np.random.default_rng(7)

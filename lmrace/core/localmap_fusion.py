@@ -97,10 +97,12 @@ def _move(points: np.ndarray, dx: float, dy: float, c: float, s: float) -> np.nd
 
 
 @njit(cache=True)
-def _project(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _project(
+    points: np.ndarray, poly: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Nearest points of ``poly`` (p >= 2, 2) to ``points`` (k, 2): (distance (k,) m,
     arc length along ``poly`` (k,) m, interior (k,) bool: the projection is not clamped
-    to an end)."""
+    to an end, and the arc length of ``poly``'s own points (p,) m)."""
     k, p = points.shape[0], poly.shape[0]
     start, direction = poly[:-1], poly[1:] - poly[:-1]
     len2 = direction[:, 0] ** 2 + direction[:, 1] ** 2
@@ -112,7 +114,7 @@ def _project(points: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarr
         j, t, d2 = nearest_on_segments(start, direction, len2, points[i, 0], points[i, 1])
         dist[i], s[i] = np.sqrt(d2), s_nodes[j] + t * np.sqrt(len2[j])
         interior[i] = 0.0 < s[i] < s_nodes[p - 1]
-    return dist, s, interior
+    return dist, s, interior, s_nodes
 
 
 _EXTENDS, _NOTHING_BEYOND, _CONTRADICTS = 0, 1, 2
@@ -133,15 +135,11 @@ def _join(
     map's last chord. Otherwise the memory points beyond the end's projection s_e by more
     than ``margin`` (m) and by at most ``max_extra`` (m) are taken, if there are any."""
     take = np.zeros(mem_c.shape[0], dtype=np.bool_)
-    dist, s_new, interior = _project(centre, mem_c)
+    dist, s_new, interior, s_mem = _project(centre, mem_c)
     for i in range(dist.shape[0]):
         if interior[i] and dist[i] > tolerance:
             return _CONTRADICTS, take
     p = mem_c.shape[0]
-    s_mem = np.zeros(p)
-    for j in range(p - 1):
-        step = np.hypot(mem_c[j + 1, 0] - mem_c[j, 0], mem_c[j + 1, 1] - mem_c[j, 1])
-        s_mem[j + 1] = s_mem[j] + step
     s_end = s_new[s_new.shape[0] - 1]
     if not interior[interior.shape[0] - 1] or not (s_mem > s_end + margin).any():
         return _NOTHING_BEYOND, take

@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "chord_lengths",
     "drop_repeated_points",
     "left_normals",
     "median_distance",
@@ -265,11 +266,23 @@ def scan_points(
 
 
 @njit(cache=True)
+def chord_lengths(points: np.ndarray, closed: bool) -> np.ndarray:
+    """Chord lengths Δs (m) of the polyline's S segments (n, 2), the closing chord last
+    when ``closed``, (S,)."""
+    n = points.shape[0]
+    out = np.empty(n if closed else max(n - 1, 0))
+    for i in range(out.size):
+        j = (i + 1) % n
+        out[i] = np.hypot(points[j, 0] - points[i, 0], points[j, 1] - points[i, 1])
+    return out
+
+
+@njit(cache=True)
 def polyline_length(points: np.ndarray) -> float:
     """Length (m) of the polyline (n >= 1, 2): the sum of its chords, in order."""
     total = 0.0
-    for i in range(points.shape[0] - 1):
-        total += np.hypot(points[i + 1, 0] - points[i, 0], points[i + 1, 1] - points[i, 1])
+    for step in chord_lengths(points, False):
+        total += step
     return total
 
 
@@ -357,20 +370,13 @@ def drop_repeated_points(
     """The nodes of the polyline ``path`` (n >= 1, 2) that lie more than ``min_step`` (m)
     from the node before (the first always kept): (kept nodes (k, 2), their chord
     lengths (k - 1,) (m), keep (n,) which nodes were kept)."""
-    n = path.shape[0]
-    keep = np.zeros(n, dtype=np.bool_)
-    ds = np.empty(max(n - 1, 0))
-    if n == 0:
-        return path.copy(), ds, keep
+    keep = np.zeros(path.shape[0], dtype=np.bool_)
+    if path.shape[0] == 0:
+        return path.copy(), np.empty(0), keep
+    steps = chord_lengths(path, False)
     keep[0] = True
-    count = 0
-    for i in range(1, n):
-        step = np.hypot(path[i, 0] - path[i - 1, 0], path[i, 1] - path[i - 1, 1])
-        if step > min_step:
-            keep[i] = True
-            ds[count] = step
-            count += 1
-    return path[keep], ds[:count].copy(), keep
+    keep[1:] = steps > min_step
+    return path[keep], steps[keep[1:]], keep
 
 
 @njit(cache=True)

@@ -55,6 +55,7 @@ from numba import njit
 
 from lmrace.core.grid import OccupancyGrid
 from lmrace.core.lidar import free_widths
+from lmrace.core.localmap_geometry import chord_lengths
 from lmrace.core.mincurv import (
     CrossedNormalsError,
     InfeasibleError,
@@ -72,7 +73,6 @@ from lmrace.core.mincurv import (
     spline_curvature,
     spline_derivatives,
 )
-from lmrace.core.mincurv.spline import chord_lengths
 from lmrace.core.speed import SpeedParams, SpeedProfile, lateral_limit, speed_profile
 from lmrace.core.track import Track
 

@@ -40,6 +40,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.sparse.linalg import splu
 
+from lmrace.core.localmap_geometry import chord_lengths
 from lmrace.core.mincurv.errors import CrossedNormalsError, TooNarrowError
 from lmrace.core.mincurv.params import MinCurvParams
 from lmrace.core.mincurv.spline import (
@@ -51,7 +52,6 @@ from lmrace.core.mincurv.spline import (
     _moment_spline,
     _normals_from_d1,
     _sigma,
-    chord_lengths,
 )
 
 __all__ = [

@@ -36,20 +36,10 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.sparse.linalg import splu
 
+from lmrace.core.localmap_geometry import chord_lengths
 from lmrace.core.mincurv.errors import DegenerateReferenceError
 
-__all__ = ["chord_lengths", "spline_curvature", "spline_derivatives"]
-
-
-@njit(cache=True)
-def chord_lengths(points: np.ndarray, closed: bool) -> np.ndarray:
-    """Chord lengths Δs of the S segments (closing chord last when closed), (S,)."""
-    n = points.shape[0]
-    out = np.empty(n if closed else max(n - 1, 0))
-    for i in range(out.size):
-        j = (i + 1) % n
-        out[i] = np.hypot(points[j, 0] - points[i, 0], points[j, 1] - points[i, 1])
-    return out
+__all__ = ["spline_curvature", "spline_derivatives"]
 
 
 def _sigma(chords: np.ndarray, closed: bool, scaling: str) -> np.ndarray:
